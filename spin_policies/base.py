@@ -1,0 +1,199 @@
+"""The policy protocol and the one place that turns joint observations into arrays.
+
+Every controller acts on the joint observation dict that the env hands its agents,
+never on env internals, so the stress wrappers degrade every controller alike.
+The broadcast own positions of all agents (``obs[agent][0:2]``) are the paper's
+"shared relative-coordinate state arrays"; targets are read per agent from its own
+relative target entries.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from spin_envs.core import obs_dim, observation_layout
+
+FloatArray = NDArray[np.float64]
+SCENARIOS = ("tracking", "coverage", "multi_goal")
+
+#: Behaviour order used by SPIN and the baselines' distributions.
+BEHAVIOURS = ("N", "S", "E", "W", "pin")
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """What the evaluator needs from a controller.
+
+    ``behaviour_distribution()`` is optional: if present it returns the ``(N, 5)``
+    distribution over ``[N, S, E, W, pin]`` behind the last ``act`` call, used for the
+    policy-entropy metric.
+    """
+
+    def reset(self, seed: int | None = None) -> None:
+        """Forget episode state (and reseed, for stochastic policies)."""
+
+    def act(self, observations: dict[str, NDArray[np.float32]]) -> dict[str, NDArray[np.float32]]:
+        """Joint observation dict → joint action dict ``{agent: (5,) float32 in [0, 1]}``."""
+
+
+@dataclass(frozen=True)
+class PolicyContext:
+    """What a policy may know about the env besides observations: its config.
+
+    Attributes:
+        scenario: ``"tracking"``, ``"coverage"`` or ``"multi_goal"``.
+        n_agents: Number of agents ``N``.
+        n_targets: Number of target points ``M`` in an observation.
+        k_max: Peer slots per observation.
+        arena_size: Arena side ``L``.
+        sense_radius: Sensing radius.
+        agents: Agent names in index order.
+    """
+
+    scenario: str
+    n_agents: int
+    n_targets: int
+    k_max: int
+    arena_size: float
+    sense_radius: float
+    agents: tuple[str, ...]
+
+    @classmethod
+    def from_env(cls, env: Any) -> "PolicyContext":
+        """Read the context from a spin_envs env (parallel, wrapped or Gymnasium view)."""
+        base = env.unwrapped
+        if not hasattr(base, "scenario_name"):
+            base = getattr(getattr(env, "parallel_env", None), "unwrapped", base)
+        if not hasattr(base, "scenario_name"):
+            raise TypeError(f"expected a spin_envs environment, got {type(env).__name__}")
+        cfg = base.config
+        return cls(
+            scenario=base.scenario_name,
+            n_agents=cfg.n_agents,
+            n_targets=base.n_targets,
+            k_max=cfg.k_max,
+            arena_size=float(cfg.arena_size),
+            sense_radius=float(cfg.sense_radius),
+            agents=tuple(base.possible_agents),
+        )
+
+    @property
+    def obs_dim(self) -> int:
+        return obs_dim(self.n_targets, self.k_max)
+
+    @property
+    def scale(self) -> float:
+        """``L / 100``: scenario coordinates scale with the arena."""
+        return self.arena_size / 100.0
+
+
+@dataclass(frozen=True)
+class JointView:
+    """Stacked arrays read from one joint observation dict.
+
+    Attributes:
+        positions: ``(N, 2)`` broadcast own positions.
+        velocities: ``(N, 2)`` own velocities.
+        targets: ``(N, M, 2)`` each agent's absolute estimate of every target.
+        peers: ``(N, k, 2)`` relative peer positions (zero where empty).
+        peer_mask: ``(N, k)`` bool.
+    """
+
+    positions: FloatArray
+    velocities: FloatArray
+    targets: FloatArray
+    peers: FloatArray
+    peer_mask: NDArray[np.bool_]
+
+    def consensus_targets(self) -> FloatArray:
+        """``(M, 2)`` targets as the median of the agents' estimates (robust to noise)."""
+        return np.median(self.targets, axis=0)
+
+
+def stack_observations(observations: dict[str, Any], ctx: PolicyContext) -> NDArray[np.float64]:
+    """Validate a joint observation dict and stack it to ``(N, obs_dim)`` float64.
+
+    Raises:
+        ValueError: naming missing or unknown agents, or a wrong observation size.
+    """
+    if not isinstance(observations, dict):
+        raise ValueError(f"observations must be a dict keyed by agent, got {type(observations).__name__}")
+    if observations.keys() != set(ctx.agents):
+        missing = [a for a in ctx.agents if a not in observations]
+        unknown = sorted(map(str, observations.keys() - set(ctx.agents)))
+        raise ValueError(
+            f"observations do not match this policy's {ctx.n_agents} agents ({ctx.scenario}): "
+            f"missing {missing[:10]}{'…' if len(missing) > 10 else ''}, unknown {unknown[:10]}"
+        )
+    try:
+        obs = np.stack([np.asarray(observations[a], dtype=np.float64) for a in ctx.agents])
+    except ValueError as err:
+        raise ValueError(f"observations have inconsistent shapes: expected ({ctx.obs_dim},) each") from err
+    if obs.shape != (ctx.n_agents, ctx.obs_dim):
+        raise ValueError(
+            f"observations have size {obs.shape[1:]}: this policy was built for {ctx.scenario} with "
+            f"{ctx.n_targets} targets and k_max={ctx.k_max} (size {ctx.obs_dim})"
+        )
+    return obs
+
+
+def joint_view(observations: dict[str, Any], ctx: PolicyContext) -> JointView:
+    """Parse a joint observation dict into a :class:`JointView`."""
+    obs = stack_observations(observations, ctx)
+    lay = observation_layout(ctx.n_targets, ctx.k_max)
+    pos = obs[:, lay["position"]]
+    n = ctx.n_agents
+    return JointView(
+        positions=pos,
+        velocities=obs[:, lay["velocity"]],
+        targets=obs[:, lay["targets"]].reshape(n, ctx.n_targets, 2) + pos[:, None, :],
+        peers=obs[:, lay["peers"]].reshape(n, ctx.k_max, 2),
+        peer_mask=obs[:, lay["peer_mask"]] > 0.5,
+    )
+
+
+def to_action_dict(actions: NDArray[np.floating], ctx: PolicyContext) -> dict[str, NDArray[np.float32]]:
+    """``(N, 5)`` actions → ``{agent: (5,) float32}``, clipped into ``[0, 1]``."""
+    a = np.clip(np.asarray(actions, dtype=np.float32), 0.0, 1.0)
+    return dict(zip(ctx.agents, a))
+
+
+def distribution_to_action(p: FloatArray) -> FloatArray:
+    """Behaviour distribution ``(N, 5)`` over ``[N, S, E, W, pin]`` → env action ``[pin, W, E, S, N]``."""
+    return p[:, [4, 3, 2, 1, 0]]
+
+
+def direction_weights(u: FloatArray) -> FloatArray:
+    """``dir(u) = [u_y⁺, u_y⁻, u_x⁺, u_x⁻] / Σ`` ``(N, 4)``; uniform 0.25 where the sum ≤ 1e−12."""
+    w = np.stack([np.maximum(u[:, 1], 0), np.maximum(-u[:, 1], 0), np.maximum(u[:, 0], 0), np.maximum(-u[:, 0], 0)], 1)
+    total = w.sum(axis=1, keepdims=True)
+    return np.where(total > 1e-12, w / np.where(total > 1e-12, total, 1.0), 0.25)
+
+
+def control_to_distribution(u: FloatArray, pin: float) -> FloatArray:
+    """The baselines' map ``u → P = [(1 − pin)·dir(u), pin]`` ``(N, 5)`` (SPEC §6)."""
+    return np.concatenate([(1.0 - pin) * direction_weights(u), np.full((len(u), 1), pin)], axis=1)
+
+
+def boundary_field(x: FloatArray, arena_size: float, margin: float) -> FloatArray:
+    """Soft inward wall field ``B`` ``(N, 2)``: ``+6((m − x)/m)²`` within ``m`` of the wall at 0, mirrored."""
+    near = np.clip((margin - x) / margin, 0.0, None)
+    far = np.clip((margin - (arena_size - x)) / margin, 0.0, None)
+    return 6.0 * (near**2 - far**2)
+
+
+def pairwise(positions: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Differences ``x_i − x_j`` ``(N, N, 2)`` and distances ``(N, N)`` (dense; small N)."""
+    diff = positions[:, None, :] - positions[None, :, :]
+    return diff, np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+
+
+def check_scenario(scenario: str) -> str:
+    """Validate a scenario name."""
+    if scenario not in SCENARIOS:
+        raise ValueError(f"scenario={scenario!r} is invalid: expected one of {list(SCENARIOS)}")
+    return scenario
