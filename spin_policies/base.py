@@ -143,7 +143,11 @@ def stack_observations(observations: dict[str, Any], ctx: PolicyContext) -> NDAr
 
 def joint_view(observations: dict[str, Any], ctx: PolicyContext) -> JointView:
     """Parse a joint observation dict into a :class:`JointView`."""
-    obs = stack_observations(observations, ctx)
+    return view_from_array(stack_observations(observations, ctx), ctx)
+
+
+def view_from_array(obs: NDArray[np.float64], ctx: PolicyContext) -> JointView:
+    """Parse stacked observations ``(N, obs_dim)`` into a :class:`JointView`."""
     lay = observation_layout(ctx.n_targets, ctx.k_max)
     pos = obs[:, lay["position"]]
     n = ctx.n_agents
@@ -197,3 +201,63 @@ def check_scenario(scenario: str) -> str:
     if scenario not in SCENARIOS:
         raise ValueError(f"scenario={scenario!r} is invalid: expected one of {list(SCENARIOS)}")
     return scenario
+
+
+class BasePolicy:
+    """Shared plumbing: construction from an env, validation, the last distribution.
+
+    Subclasses set ``config_cls`` (a frozen dataclass) and implement
+    :meth:`_act`, which maps a :class:`JointView` to ``(actions (N, 5), distribution (N, 5))``.
+
+    Args:
+        context: What the policy knows of the env (scenario, N, sizes).
+        config: The policy's config; ``None`` takes the defaults.
+    """
+
+    config_cls: type = object
+
+    def __init__(self, context: PolicyContext, config: Any = None) -> None:
+        check_scenario(context.scenario)
+        self.context = context
+        self.config = config if config is not None else self.config_cls()
+        if not isinstance(self.config, self.config_cls):
+            raise TypeError(f"config must be a {self.config_cls.__name__}, got {type(self.config).__name__}")
+        self._distribution: FloatArray | None = None
+
+    @classmethod
+    def for_env(cls, env: Any, **overrides: Any) -> "BasePolicy":
+        """Build the policy for ``env``; ``overrides`` are config fields (an unknown one is an error)."""
+        from dataclasses import fields
+
+        names = [f.name for f in fields(cls.config_cls)]
+        unknown = sorted(set(overrides) - set(names))
+        if unknown:
+            raise TypeError(f"unknown option(s) {unknown} for {cls.config_cls.__name__}; valid options: {names}")
+        return cls(PolicyContext.from_env(env), cls.config_cls(**overrides))
+
+    def reset(self, seed: int | None = None) -> None:
+        """Forget the last distribution; subclasses reset their episode state too."""
+        self._distribution = None
+
+    def act(self, observations: dict[str, Any]) -> dict[str, NDArray[np.float32]]:
+        """Joint observation dict → joint action dict (see :class:`Policy`)."""
+        actions = self.act_array(stack_observations(observations, self.context))
+        return to_action_dict(actions, self.context)
+
+    def act_array(self, obs: NDArray[np.floating]) -> FloatArray:
+        """Stacked observations ``(N, obs_dim)`` → actions ``(N, 5)`` in ``[0, 1]``."""
+        obs = np.asarray(obs, dtype=np.float64)
+        if obs.shape != (self.context.n_agents, self.context.obs_dim):
+            raise ValueError(
+                f"observations have shape {obs.shape}: this policy was built for {self.context.scenario} "
+                f"with N={self.context.n_agents} (expected ({self.context.n_agents}, {self.context.obs_dim}))"
+            )
+        actions, self._distribution = self._act(view_from_array(obs, self.context))
+        return np.clip(actions, 0.0, 1.0)
+
+    def behaviour_distribution(self) -> FloatArray | None:
+        """``(N, 5)`` distribution over ``[N, S, E, W, pin]`` behind the last action."""
+        return self._distribution
+
+    def _act(self, view: JointView) -> tuple[FloatArray, FloatArray]:
+        raise NotImplementedError
