@@ -1,0 +1,432 @@
+"""The results file, its summaries and the tables written from it.
+
+One episode is one JSON object on one line of ``results.jsonl``. A sweep appends a line as
+each episode finishes, and a rerun reads :meth:`ResultStore.done_keys` to skip the episodes
+already there, so an interrupted sweep resumes where it stopped. Tables (``table.md``,
+``table.csv``) are derived from the records and replaced atomically.
+
+Non-finite floats are written as JSON's common extension (``NaN``, ``Infinity``), which
+Python's ``json`` reads back; ``min_pairwise_distance`` is ``inf`` for a single agent.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import numbers
+import os
+import warnings
+from collections.abc import Iterable, Mapping, Sequence
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal, NamedTuple, overload
+
+import numpy as np
+
+from leaderboard._io import atomic_write_text
+
+__all__ = [
+    "DEFAULT_GROUP_BY", "KEY_FIELDS", "CorruptRecordError", "EpisodeKey", "LoadResult",
+    "ResultStore", "episode_key", "format_csv_table", "format_markdown_table",
+    "load_paper_table", "summarize", "write_table",
+]  # fmt: skip
+
+KEY_FIELDS: tuple[str, ...] = (
+    "scenario", "policy", "n_agents", "seed", "steps",
+    "noise_sigma", "dropout_rate", "coupling", "variant",
+)  # fmt: skip
+"""Fields that identify an episode; the last four may be absent from a record."""
+
+_KEY_DEFAULTS: dict[str, Any] = {
+    "noise_sigma": 0.0, "dropout_rate": 0.0, "coupling": None, "variant": None,
+}  # fmt: skip
+
+DEFAULT_GROUP_BY: tuple[str, ...] = tuple(f for f in KEY_FIELDS if f != "seed")
+"""A summary row per configuration, aggregated over seeds."""
+
+EpisodeKey = tuple[str, str, int, int, int, float, float, str | None, str | None]
+
+
+class CorruptRecordError(ValueError):
+    """A line of the results file is not a complete JSON object.
+
+    Attributes:
+        path: the results file.
+        line_number: 1-based number of the first bad line.
+        reason: what is wrong with it.
+    """
+
+    def __init__(self, path: Path, line_number: int, reason: str) -> None:
+        super().__init__(f"{path}:{line_number}: corrupt record ({reason})")
+        self.path = path
+        self.line_number = line_number
+        self.reason = reason
+
+
+class LoadResult(NamedTuple):
+    """What a lenient :meth:`ResultStore.load` returns.
+
+    Attributes:
+        records: the good records, in file order.
+        bad_lines: 1-based numbers of the lines that could not be read as records.
+    """
+
+    records: list[dict[str, Any]]
+    bad_lines: list[int]
+
+
+# ----------------------------------------------------------------------------- keys
+
+
+def _key_int(record: Mapping[str, Any], field: str) -> int:
+    value = record[field]
+    integral = isinstance(value, numbers.Real) and float(value).is_integer()
+    if isinstance(value, bool) or not integral:
+        raise ValueError(f"record field {field!r} must be an integer, got {value!r}")
+    return int(value)
+
+
+def _key_str(record: Mapping[str, Any], field: str) -> str:
+    value = record[field]
+    if not isinstance(value, str) or not value:
+        raise ValueError(f"record field {field!r} must be a non-empty string, got {value!r}")
+    return value
+
+
+def _key_optional_str(record: Mapping[str, Any], field: str) -> str | None:
+    value = record.get(field)
+    if value is None or value == "":
+        return None
+    if not isinstance(value, str):
+        raise ValueError(f"record field {field!r} must be a string or null, got {value!r}")
+    return value
+
+
+def _key_float(record: Mapping[str, Any], field: str) -> float:
+    value = record.get(field, _KEY_DEFAULTS[field])
+    if value is None:
+        value = _KEY_DEFAULTS[field]
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"record field {field!r} must be a number, got {value!r}")
+    return float(value)
+
+
+def episode_key(record: Mapping[str, Any]) -> EpisodeKey:
+    """The identity of an episode, normalised so that ``0`` and ``0.0`` give the same key.
+
+    Args:
+        record: a result record with ``scenario``, ``policy``, ``n_agents``, ``seed`` and
+            ``steps``, and optionally ``noise_sigma`` (default 0.0), ``dropout_rate``
+            (default 0.0), ``coupling`` and ``variant`` (default ``None``; ``""`` counts as
+            absent).
+
+    Returns:
+        ``(scenario, policy, n_agents, seed, steps, noise_sigma, dropout_rate, coupling,
+        variant)``.
+    """
+    missing = [f for f in KEY_FIELDS[:5] if f not in record]
+    if missing:
+        raise ValueError(
+            f"record lacks the episode key fields {missing}; required: {KEY_FIELDS[:5]}"
+        )
+    return (
+        _key_str(record, "scenario"),
+        _key_str(record, "policy"),
+        _key_int(record, "n_agents"),
+        _key_int(record, "seed"),
+        _key_int(record, "steps"),
+        _key_float(record, "noise_sigma"),
+        _key_float(record, "dropout_rate"),
+        _key_optional_str(record, "coupling"),
+        _key_optional_str(record, "variant"),
+    )
+
+
+# ----------------------------------------------------------------------------- the file
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"record values must be JSON-serialisable, got {type(value).__name__}")
+
+
+def _encode_line(record: Mapping[str, Any]) -> bytes:
+    if not isinstance(record, Mapping):
+        raise TypeError(f"record must be a mapping, got {type(record).__name__}")
+    bad_keys = [k for k in record if not isinstance(k, str)]
+    if bad_keys:
+        raise TypeError(f"record keys must be strings, got {bad_keys!r}")
+    # json.dumps escapes newlines inside strings, so the record is exactly one line.
+    text = json.dumps(dict(record), default=_json_default, ensure_ascii=False)
+    return (text + "\n").encode("utf-8")
+
+
+class ResultStore:
+    """An append-only ``results.jsonl``: one JSON object per line, one line per episode.
+
+    Args:
+        path: the results file; it and its parent directories are created on first append.
+    """
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+
+    def __repr__(self) -> str:
+        return f"ResultStore({str(self.path)!r})"
+
+    def append(self, record: Mapping[str, Any]) -> None:
+        """Appends ``record`` as one line and fsyncs it before returning.
+
+        Args:
+            record: a JSON-serialisable mapping with string keys (numpy scalars and arrays
+                are converted).
+        """
+        line = _encode_line(record)
+        # Why O_APPEND and one os.write rather than rewriting the file through a temporary
+        # copy: an append costs O(1) instead of O(file) per episode (a rewrite makes a sweep
+        # quadratic), and concurrent workers appending to the same file cannot lose each
+        # other's records, where read-copy-replace would need a lock. The kernel places each
+        # O_APPEND write at the end of the file as a whole, so lines do not interleave. A
+        # crash mid-write can leave only a final line without its newline; load() reports it
+        # as corrupt (it never parses as a record) and the next append starts on a fresh line
+        # so that the damage stays confined to that one line.
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        # A concurrent append caught mid-write can at worst make this add a blank line, which
+        # load() ignores.
+        if self.path.exists() and self.path.stat().st_size > 0:
+            with open(self.path, "rb") as existing:
+                existing.seek(-1, os.SEEK_END)
+                if existing.read(1) != b"\n":
+                    line = b"\n" + line
+        flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_BINARY", 0)
+        fd = os.open(self.path, flags, 0o666)
+        try:
+            written = os.write(fd, line)
+            if written != len(line):
+                raise OSError(f"short write to {self.path}: {written} of {len(line)} bytes")
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    @overload
+    def load(self, strict: Literal[True] = ...) -> list[dict[str, Any]]: ...
+
+    @overload
+    def load(self, strict: Literal[False]) -> LoadResult: ...
+
+    def load(self, strict: bool = True) -> list[dict[str, Any]] | LoadResult:
+        """Reads every record; a missing file holds none.
+
+        A line is corrupt if it is not valid UTF-8 JSON, is not a JSON object, or is a last
+        line without its newline (a write that was cut off). Blank lines are ignored.
+
+        Args:
+            strict: raise on the first corrupt line (``True``), or return the good records
+                with the numbers of the bad lines and emit a warning (``False``).
+
+        Returns:
+            The records (strict), or a :class:`LoadResult` (lenient).
+
+        Raises:
+            CorruptRecordError: in strict mode, naming the first bad line.
+        """
+        records: list[dict[str, Any]] = []
+        bad: list[int] = []
+        data = self.path.read_bytes() if self.path.exists() else b""
+        lines = data.split(b"\n")
+        for number, raw in enumerate(lines, start=1):
+            is_last = number == len(lines)
+            if not raw.strip():
+                continue
+            reason = None
+            if is_last:
+                reason = "last line has no newline: an interrupted write"
+            else:
+                try:
+                    value = json.loads(raw.decode("utf-8"))
+                except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+                    reason = f"not valid JSON: {exc}"
+                else:
+                    if isinstance(value, dict):
+                        records.append(value)
+                    else:
+                        reason = f"a JSON {type(value).__name__}, not an object"
+            if reason is not None:
+                if strict:
+                    raise CorruptRecordError(self.path, number, reason)
+                bad.append(number)
+        if strict:
+            return records
+        if bad:
+            warnings.warn(f"{self.path}: skipped corrupt lines {bad}", stacklevel=2)
+        return LoadResult(records, bad)
+
+    def done_keys(self) -> set[EpisodeKey]:
+        """Keys of the episodes already recorded, for a rerun to skip.
+
+        Corrupt lines are skipped with a warning (their episodes count as not done, so they
+        are rerun); a good record without the key fields raises ``ValueError``.
+        """
+        records, _ = self.load(strict=False)
+        return {episode_key(r) for r in records}
+
+
+# ----------------------------------------------------------------------------- summaries
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def summarize(
+    records: Iterable[Mapping[str, Any]],
+    group_by: Sequence[str] = DEFAULT_GROUP_BY,
+    metrics: Sequence[str] | None = None,
+) -> list[dict[str, Any]]:
+    """Mean and population standard deviation (``ddof=0``) of each metric over each group.
+
+    Args:
+        records: result records.
+        group_by: fields that define a group (absent optional key fields take their
+            defaults, others ``None``).
+        metrics: fields to aggregate; by default every numeric field of the group's records
+            that is not a key field, in order of first appearance. A record without a metric
+            does not count towards that metric.
+
+    Returns:
+        One row per group, in order of first appearance: the ``group_by`` fields,
+        ``n_seeds`` (records in the group), and ``{metric}_mean``, ``{metric}_std`` (``None``
+        where no record has the metric).
+    """
+    fields = tuple(group_by)
+    groups: dict[tuple[Any, ...], list[Mapping[str, Any]]] = {}
+    for record in records:
+        key = tuple(record.get(f, _KEY_DEFAULTS.get(f)) for f in fields)
+        groups.setdefault(key, []).append(record)
+    excluded = set(KEY_FIELDS) | set(fields)
+    rows: list[dict[str, Any]] = []
+    for key, members in groups.items():
+        names = list(metrics) if metrics is not None else list(dict.fromkeys(
+            k for r in members for k, v in r.items() if k not in excluded and _is_number(v)
+        ))  # fmt: skip
+        row: dict[str, Any] = dict(zip(fields, key))
+        row["n_seeds"] = len(members)
+        for name in names:
+            values = np.array([float(r[name]) for r in members if _is_number(r.get(name))])
+            empty = values.size == 0
+            row[f"{name}_mean"] = None if empty else float(values.mean())
+            row[f"{name}_std"] = None if empty else float(values.std(ddof=0))
+        rows.append(row)
+    return rows
+
+
+# ----------------------------------------------------------------------------- tables
+
+
+def _columns(rows: Sequence[Mapping[str, Any]], columns: Sequence[str] | None) -> list[str]:
+    return list(columns) if columns is not None else list(dict.fromkeys(k for r in rows for k in r))
+
+
+def format_markdown_table(
+    rows: Sequence[Mapping[str, Any]], columns: Sequence[str] | None = None, float_digits: int = 3
+) -> str:
+    """A GitHub-flavoured Markdown table; numeric columns are right-aligned.
+
+    Args:
+        rows: one mapping per row; a missing or ``None`` value is an empty cell.
+        columns: column order (default: every key, in order of first appearance).
+        float_digits: decimals shown for floats.
+    """
+    cols = _columns(rows, columns)
+
+    def cell(value: Any) -> str:
+        if value is None:
+            return ""
+        if isinstance(value, float):
+            return f"{value:.{float_digits}f}"
+        return str(value).replace("|", "\\|").replace("\n", " ")
+
+    def numeric(col: str) -> bool:
+        values = [r.get(col) for r in rows if r.get(col) is not None]
+        return bool(values) and all(_is_number(v) for v in values)
+
+    lines = ["| " + " | ".join(cols) + " |"]
+    lines.append("|" + "|".join("---:" if numeric(c) else "---" for c in cols) + "|")
+    lines += ["| " + " | ".join(cell(r.get(c)) for c in cols) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def format_csv_table(
+    rows: Sequence[Mapping[str, Any]], columns: Sequence[str] | None = None
+) -> str:
+    """A CSV table with full-precision numbers (``repr``), ``"\\n"`` line endings.
+
+    Args:
+        rows: one mapping per row; a missing or ``None`` value is an empty field.
+        columns: column order (default: every key, in order of first appearance).
+    """
+    cols = _columns(rows, columns)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(cols)
+    for r in rows:
+        writer.writerow(["" if r.get(c) is None else r.get(c) for c in cols])
+    return buffer.getvalue()
+
+
+def write_table(
+    path: str | os.PathLike[str],
+    rows: Sequence[Mapping[str, Any]],
+    columns: Sequence[str] | None = None,
+    float_digits: int = 3,
+) -> Path:
+    """Writes ``rows`` atomically as Markdown (``.md``) or CSV (``.csv``), by suffix.
+
+    Args:
+        path: destination, ending in ``.md`` or ``.csv``.
+        rows: one mapping per row.
+        columns: column order (default: every key, in order of first appearance).
+        float_digits: decimals shown for floats in Markdown (CSV keeps full precision).
+
+    Returns:
+        The destination as a ``Path``.
+    """
+    target = Path(path)
+    suffix = target.suffix.lower()
+    if suffix == ".md":
+        text = format_markdown_table(rows, columns, float_digits)
+    elif suffix == ".csv":
+        text = format_csv_table(rows, columns)
+    else:
+        raise ValueError(f"path must end in '.md' or '.csv', got {str(target)!r}")
+    return atomic_write_text(target, text)
+
+
+def _number_or_text(value: str) -> float | str:
+    try:
+        return float(value)
+    except ValueError:
+        return value
+
+
+def load_paper_table(name: Literal["table1", "table2"]) -> list[dict[str, Any]]:
+    """The paper's Table 1 (N = 10) or Table 2 (N = 25…100), from the package data.
+
+    Args:
+        name: ``"table1"`` or ``"table2"``.
+
+    Returns:
+        One dict per CSV row, with the CSV's columns; numeric fields as ``float`` (also
+        ``n_agents``), the others as ``str``.
+    """
+    if name not in ("table1", "table2"):
+        raise ValueError(f"name must be 'table1' or 'table2', got {name!r}")
+    text = (resources.files("leaderboard") / "data" / f"paper_{name}.csv").read_text("utf-8")
+    rows = []
+    for raw in csv.DictReader(io.StringIO(text)):
+        rows.append({column: _number_or_text(value) for column, value in raw.items()})
+    return rows
