@@ -19,9 +19,9 @@ from typing import Literal, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from spin_policies import tensor
+from spin_policies.fields import Method, repulsion
 from spin_policies.base import BasePolicy, FloatArray, JointView, direction_weights
 from spin_policies.mapper import load_mapper
 from spin_policies.targets import ranked_anchor_goals, ring_slots_multigoal, tracking_ring
@@ -70,9 +70,8 @@ class SpinConfig:
         gamma: Cap ``γ`` on the likelihood ratio ``√(ν/μ)``.
         dt: Reweighting step ``Δt``.
         repulsion_length: Length ``15`` in ``exp(−d/15)`` of the repulsion field.
-        repulsion_cutoff: Peers farther than this are left out of the repulsion sum;
-            ``None`` sums over all pairs for ``N ≤ 2048`` and uses ``10·repulsion_length``
-            above (a dropped term is below ``e^{-10} ≈ 4.5e-5``).
+        repulsion_method: How the all-pairs repulsion sum is evaluated (see
+            :mod:`spin_policies.fields`): ``"auto"`` is exact for ``N ≤ 2048``.
         clique_radius: Radius ``R`` of the interaction graph.
         clique_k: Neighbour cap ``k_max`` of the interaction graph.
         coupling_strength: Branch weight ``β`` of the interference state.
@@ -86,7 +85,7 @@ class SpinConfig:
     gamma: float = 5.0
     dt: float = 0.15
     repulsion_length: float = 15.0
-    repulsion_cutoff: float | None = None
+    repulsion_method: Method = "auto"
     clique_radius: float = 15.0
     clique_k: int = 8
     coupling_strength: float = 0.5
@@ -102,38 +101,14 @@ class SpinConfig:
         for name in ("gamma", "dt", "repulsion_length", "clique_radius"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}={getattr(self, name)!r} is invalid: expected a number > 0")
-        if self.repulsion_cutoff is not None and not self.repulsion_cutoff > 0:
-            raise ValueError(f"repulsion_cutoff={self.repulsion_cutoff!r} is invalid: expected None or > 0")
+        if self.repulsion_method not in ("auto", "dense", "pairs", "mesh"):
+            raise ValueError(
+                f"repulsion_method={self.repulsion_method!r} is invalid: expected 'auto', 'dense', 'pairs' or 'mesh'"
+            )
         if not isinstance(self.clique_k, int) or self.clique_k < 1:
             raise ValueError(f"clique_k={self.clique_k!r} is invalid: expected an integer >= 1")
         if not 0.0 <= self.coupling_strength <= 1.0:
             raise ValueError(f"coupling_strength={self.coupling_strength!r} is invalid: expected a number in [0, 1]")
-
-
-def repulsion(positions: FloatArray, length: float, cutoff: float | None) -> FloatArray:
-    """``rep_i = Σ_{j≠i} (x_i − x_j)·exp(−d_ij/length)/max(d_ij, 1)`` ``(N, 2)``.
-
-    Args:
-        positions: ``(N, 2)``.
-        length: Decay length.
-        cutoff: ``None`` for all pairs; else only pairs closer than ``cutoff`` (KD-tree).
-    """
-    n = len(positions)
-    if cutoff is None:
-        diff = positions[:, None, :] - positions[None, :, :]
-        d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
-        w = np.exp(-d / length) / np.maximum(d, 1.0)
-        np.fill_diagonal(w, 0.0)
-        return np.einsum("ij,ijk->ik", w, diff)
-    pairs = cKDTree(positions).query_pairs(cutoff, output_type="ndarray")
-    out = np.zeros((n, 2))
-    if len(pairs):
-        diff = positions[pairs[:, 0]] - positions[pairs[:, 1]]
-        d = np.sqrt(np.einsum("ij,ij->i", diff, diff))
-        term = diff * (np.exp(-d / length) / np.maximum(d, 1.0))[:, None]
-        np.add.at(out, pairs[:, 0], term)
-        np.add.at(out, pairs[:, 1], -term)
-    return out
 
 
 def uniform_amplitudes(n: int) -> CArray:
@@ -196,10 +171,7 @@ class SpinPolicy(BasePolicy):
         """Stage 1: the task signal ``s`` ``(N, 2)``."""
         x, ctx, g = view.positions, self.context, self.gains
         targets = view.targets  # (N, M, 2): each agent's own estimates
-        cutoff = self.config.repulsion_cutoff
-        if cutoff is None and ctx.n_agents > 2048:
-            cutoff = 10.0 * self.config.repulsion_length
-        rep = repulsion(x, self.config.repulsion_length, cutoff)
+        rep = repulsion(x, self.config.repulsion_length, self.config.repulsion_method)
         if ctx.scenario == "tracking":
             goal = tracking_ring(targets[:, 0, :], ctx.n_agents, g.ring_radius * ctx.scale)
         elif ctx.scenario == "multi_goal":
@@ -212,12 +184,8 @@ class SpinPolicy(BasePolicy):
     def clique_densities(self, amplitudes: CArray, topology: Topology, positions: FloatArray) -> CArray:
         """Stages 6–7: clique MPS densities, reconciled per agent ``(N, 5, 5)``."""
         n = len(amplitudes)
-        by_size: dict[int, list[tuple[int, ...]]] = {}
-        for clique in topology.cliques:
-            by_size.setdefault(len(clique), []).append(clique)
         ids, rhos = [], []
-        for m, cliques in by_size.items():
-            members = np.array(cliques, dtype=np.intp)  # (B, m)
+        for m, members in topology.by_size.items():  # members (B, m)
             amps = amplitudes[members]  # (B, m, 5)
             if m == 1:
                 # A lone agent's clique state is its own amplitude vector.
@@ -227,9 +195,20 @@ class SpinPolicy(BasePolicy):
             ids.append(members.ravel())
             rhos.append(rho.reshape(-1, 5, 5))
         rho_cliques, mask = tensor.group_by_agent(np.concatenate(ids), np.concatenate(rhos), n)
-        return tensor.reconcile_batched(
-            rho_cliques, amplitudes, mask, max_iter=self.config.reconcile_iters, tol=self.config.reconcile_tol
-        )
+        start = np.einsum("is,it->ist", amplitudes, np.conj(amplitudes))
+        # Weiszfeld stops at once where every clique density is within tol of the start
+        # (½‖Δ‖₁ ≤ ½√5‖Δ‖_F); this is always so in product mode, and skips the eigen-
+        # decompositions there. The others go through the full reconciliation.
+        frob = np.sqrt(np.einsum("icst,icst->ic", *(2 * [np.abs(rho_cliques - start[:, None])])))
+        settled = np.all(~mask | (0.5 * np.sqrt(5.0) * frob <= self.config.reconcile_tol), axis=1)
+        rho = start
+        busy = np.flatnonzero(~settled)
+        if len(busy):
+            rho[busy] = tensor.reconcile_batched(
+                rho_cliques[busy], amplitudes[busy], mask[busy],
+                max_iter=self.config.reconcile_iters, tol=self.config.reconcile_tol,
+            )
+        return rho
 
     def _clique_cores(self, amps: CArray, members: NDArray[np.intp], positions: FloatArray) -> list[CArray]:
         if self.config.coupling == "product":

@@ -7,6 +7,7 @@ which we measured 6–8× faster than ``networkx.find_cliques`` on these graphs
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import igraph
@@ -75,44 +76,62 @@ class Topology:
     """Cliques of one step.
 
     Attributes:
-        cliques: Maximal cliques, each a sorted tuple of agent indices; every agent is
-            in at least one (an isolated agent is a clique of one).
+        by_size: ``{m: (B_m, m) int array}``, the maximal cliques of each size, members
+            sorted within a clique; every agent is in at least one (an isolated agent is
+            a clique of one).
         degree: ``(N,)`` degree of each agent in the mutual graph.
         edges: ``(E, 2)`` mutual edges.
     """
 
-    cliques: list[tuple[int, ...]]
+    by_size: dict[int, IntArray]
     degree: IntArray
     edges: IntArray
 
     @property
+    def cliques(self) -> list[tuple[int, ...]]:
+        """All cliques as sorted tuples, in lexicographic order."""
+        return sorted(tuple(int(i) for i in row) for members in self.by_size.values() for row in members)
+
+    @property
     def count(self) -> int:
         """Number of cliques."""
-        return len(self.cliques)
+        return sum(len(m) for m in self.by_size.values())
 
     @property
     def mean_size(self) -> float:
         """Mean clique size."""
-        return float(np.mean([len(c) for c in self.cliques])) if self.cliques else 0.0
+        total = sum(m.size for m in self.by_size.values())
+        return total / self.count if self.count else 0.0
 
 
-def maximal_cliques(n_agents: int, edges: IntArray) -> list[tuple[int, ...]]:
-    """Maximal cliques of an undirected graph; isolated nodes are cliques of one.
+def maximal_cliques(n_agents: int, edges: IntArray) -> dict[int, IntArray]:
+    """Maximal cliques of an undirected graph, grouped by size; isolated nodes are cliques of one.
 
     Args:
         n_agents: Number of nodes.
         edges: ``(E, 2)`` node pairs.
 
     Returns:
-        Cliques as sorted tuples, sorted lexicographically (deterministic order).
+        ``{m: (B_m, m)}`` member arrays, sorted within each clique and lexicographically
+        across cliques, so the result does not depend on igraph's enumeration order.
     """
-    graph = igraph.Graph(n=n_agents, edges=edges.tolist())
-    cliques = [tuple(sorted(c)) for c in graph.maximal_cliques()]
+    raw = igraph.Graph(n=n_agents, edges=edges.tolist()).maximal_cliques()
+    sizes = np.fromiter(map(len, raw), dtype=np.intp, count=len(raw))
+    flat = np.fromiter(itertools.chain.from_iterable(raw), dtype=np.intp, count=int(sizes.sum()))
     covered = np.zeros(n_agents, dtype=bool)
-    for c in cliques:
-        covered[list(c)] = True
-    cliques.extend((int(i),) for i in np.flatnonzero(~covered))
-    return sorted(cliques)
+    covered[flat] = True
+    lonely = np.flatnonzero(~covered)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp)
+    out: dict[int, IntArray] = {}
+    for m in np.unique(sizes):
+        first = starts[sizes == m]
+        members = np.sort(flat[first[:, None] + np.arange(m)[None, :]], axis=1)
+        if m == 1:
+            members = np.concatenate([members, lonely[:, None]])
+        out[int(m)] = members[np.lexsort(members.T[::-1])]
+    if len(lonely) and 1 not in out:
+        out[1] = lonely[:, None]
+    return dict(sorted(out.items()))
 
 
 def build_topology(positions: FloatArray, radius: float = 15.0, k: int = 8) -> Topology:
@@ -120,4 +139,4 @@ def build_topology(positions: FloatArray, radius: float = 15.0, k: int = 8) -> T
     n = len(positions)
     edges = mutual_knn_edges(positions, radius, k)
     degree = np.bincount(edges.ravel(), minlength=n) if len(edges) else np.zeros(n, dtype=np.intp)
-    return Topology(cliques=maximal_cliques(n, edges), degree=degree, edges=edges)
+    return Topology(by_size=maximal_cliques(n, edges), degree=degree, edges=edges)

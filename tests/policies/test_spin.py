@@ -15,7 +15,8 @@ from spin_envs.config import WorldConfig
 from spin_envs.core import build_observations
 from spin_policies import tensor
 from spin_policies.base import PolicyContext
-from spin_policies.spin import SpinConfig, SpinPolicy, repulsion, reweight, uniform_amplitudes
+from spin_policies.fields import repulsion
+from spin_policies.spin import SpinConfig, SpinPolicy, reweight, uniform_amplitudes
 from spin_policies.topology import build_topology, knn_within, mutual_knn_edges
 
 GOLDEN = np.load(Path(__file__).parents[1] / "data" / "golden_prototype_n10.npz")
@@ -132,8 +133,19 @@ def test_repulsion_matches_plain_loop_and_cutoff() -> None:
             if i != j:
                 d = np.linalg.norm(x[i] - x[j])
                 ref[i] += (x[i] - x[j]) * np.exp(-d / 15.0) / max(d, 1.0)
-    np.testing.assert_allclose(repulsion(x, 15.0, None), ref, atol=1e-12)
-    np.testing.assert_allclose(repulsion(x, 15.0, 1e6), ref, atol=1e-12)
+    np.testing.assert_allclose(repulsion(x, 15.0, "dense"), ref, atol=1e-12)
+    np.testing.assert_allclose(repulsion(x, 15.0, "pairs", cutoff=1e6), ref, atol=1e-12)
+
+
+@pytest.mark.parametrize("arena", [300.0, 1000.0])
+def test_repulsion_mesh_and_pairs_close_to_exact(arena: float) -> None:
+    rng = np.random.default_rng(2)
+    x = rng.uniform(0, arena, size=(2500, 2))
+    exact = repulsion(x, 15.0, "dense")
+    # Truncation at 10ℓ drops terms below e^-10 each; the mesh's stated accuracy is ~0.03.
+    assert np.abs(repulsion(x, 15.0, "pairs") - exact).max() < 0.01
+    assert np.abs(repulsion(x, 15.0, "mesh") - exact).max() < 0.06
+    assert np.median(np.linalg.norm(exact, axis=1)) > 0.3
 
 
 def test_reweight_bounded_ratio_against_formula() -> None:
