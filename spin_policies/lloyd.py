@@ -1,0 +1,178 @@
+"""Lloyd coverage control (Cortés, Martínez, Karataş & Bullo 2004), beyond the paper.
+
+Every agent moves towards the centroid of its Voronoi cell clipped to the arena,
+``ẋ_i = −k (x_i − c_i)`` speed-capped, the gradient flow of the coverage cost
+``H = ∫ min_i ‖q − x_i‖² φ(q) dq``; its fixed points are centroidal Voronoi
+tessellations, the local optima of ``H``.
+
+**Cells and centroids.** The arena is sampled on a ``lattice × lattice`` grid of cell
+centres (at least ``⌈8√N⌉`` per axis); each lattice point goes to its nearest agent
+(``cKDTree``) and the centroids are density-weighted means per agent (``np.bincount``). An agent whose cell holds no
+lattice point (possible only when two agents nearly coincide) keeps its position as
+its centroid.
+
+**Density.** Coverage uses the uniform density, the classical Lloyd algorithm. For
+Tracking and MultiGoal we generalise with a density concentrated at the targets,
+``φ(q) = Σ_m exp(−‖q − t_m‖² / (2σ²))`` with ``σ`` = ``tracking_sigma`` (8) or
+``multi_goal_sigma`` (6); the agents then settle in a centroidal tessellation of that
+density: a cluster around each target, spread over the targets, which is what both
+tasks ask for.
+The weights are normalised per cell in log space, so a cell far from every target,
+where ``φ`` underflows, still has a well-defined centroid: its lattice points nearest
+the targets, which pulls its agent towards them.
+
+**Action.** ``u = gain·(c − x)``, capped to ``‖u‖ ≤ max_speed``, goes through the
+baselines' map ``P = [(1 − pin)·dir(u), pin]``, action ``[P_pin, P_W, P_E, P_S, P_N]``.
+That map keeps only the direction of ``u``; ``action_map="proportional"`` also scales
+the four direction entries by ``‖u‖ / max_speed``, so that an agent slows down as it
+reaches its centroid instead of circling it at full thrust.
+
+Targets are read per agent; the density uses their consensus (the median of the
+agents' estimates, :func:`~spin_policies.targets.consensus`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from spin_policies.base import (
+    BasePolicy,
+    FloatArray,
+    JointView,
+    PolicyContext,
+    control_to_distribution,
+    distribution_to_action,
+)
+from spin_policies.targets import consensus
+
+ActionMap = Literal["direction", "proportional"]
+
+
+def _positive(name: str, value: float, allow_zero: bool = False) -> None:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if not ok or value < 0 or (value == 0 and not allow_zero):
+        raise ValueError(f"LloydConfig.{name}={value!r} is invalid: expected a finite number {'>=' if allow_zero else '>'} 0")
+
+
+@dataclass(frozen=True)
+class LloydConfig:
+    """Lloyd coverage configuration.
+
+    Attributes:
+        gain: ``k`` in ``u = k (c − x)``.
+        max_speed: Cap on ``‖u‖`` (arena units per step, the world's speed cap 2.6).
+        pin: Pin probability of the behaviour distribution.
+        lattice: Lattice points per axis for the centroid integrals; at least
+            ``⌈8√N⌉`` are used, so that a cell holds ~64 points at any ``N``.
+        tracking_sigma: Width of the Gaussian density around the Tracking target.
+        multi_goal_sigma: Width of the Gaussian density around each MultiGoal goal.
+        action_map: ``"direction"`` (the baselines' map, direction only) or
+            ``"proportional"`` (direction entries scaled by ``‖u‖ / max_speed``).
+    """
+
+    gain: float = 0.8
+    max_speed: float = 2.6
+    pin: float = 0.05
+    lattice: int = 64
+    tracking_sigma: float = 8.0
+    multi_goal_sigma: float = 6.0
+    action_map: ActionMap = "direction"
+
+    def __post_init__(self) -> None:
+        for name in ("gain", "max_speed", "tracking_sigma", "multi_goal_sigma"):
+            _positive(name, getattr(self, name))
+        _positive("pin", self.pin, allow_zero=True)
+        if self.pin >= 1:
+            raise ValueError(f"LloydConfig.pin={self.pin!r} is invalid: expected a number in [0, 1)")
+        if not isinstance(self.lattice, int) or isinstance(self.lattice, bool) or self.lattice < 2:
+            raise ValueError(f"LloydConfig.lattice={self.lattice!r} is invalid: expected an integer >= 2")
+        if self.action_map not in ("direction", "proportional"):
+            raise ValueError(f"LloydConfig.action_map={self.action_map!r} is invalid: expected 'direction' or 'proportional'")
+
+
+def lattice_points(arena_size: float, lattice: int) -> FloatArray:
+    """Centres of a ``lattice × lattice`` grid of cells over ``[0, L]²``: ``(lattice², 2)``."""
+    axis = (np.arange(lattice) + 0.5) * (arena_size / lattice)
+    return np.stack(np.meshgrid(axis, axis, indexing="ij"), axis=-1).reshape(-1, 2)
+
+
+def voronoi_centroids(positions: FloatArray, points: FloatArray, log_density: FloatArray | None = None) -> FloatArray:
+    """Density-weighted centroids of the Voronoi cells, sampled on ``points``.
+
+    Args:
+        positions: ``(N, 2)`` agent positions (the generators).
+        points: ``(Q, 2)`` sample points of the region (the arena clips the cells).
+        log_density: ``(Q,)`` log-density at the points; ``None`` is uniform.
+
+    Returns:
+        centroids: ``(N, 2)``; an agent whose cell holds no point keeps its position.
+    """
+    n = len(positions)
+    _, owner = cKDTree(positions).query(points, k=1)
+    if log_density is None:
+        w = np.ones(len(points))
+    else:
+        # Normalise per cell so that cells where the density underflows keep a centroid.
+        cell_max = np.full(n, -np.inf)
+        np.maximum.at(cell_max, owner, log_density)
+        w = np.exp(log_density - cell_max[owner])
+    mass = np.bincount(owner, w, n)
+    sx = np.bincount(owner, w * points[:, 0], n)
+    sy = np.bincount(owner, w * points[:, 1], n)
+    has = mass > 0
+    out = positions.astype(np.float64, copy=True)
+    out[has] = np.stack([sx[has], sy[has]], axis=1) / mass[has, None]
+    return out
+
+
+def gaussian_log_density(points: FloatArray, centres: FloatArray, sigma: float) -> FloatArray:
+    """``log Σ_m exp(−‖q − t_m‖² / 2σ²)`` ``(Q,)`` at ``points`` ``(Q, 2)``, centres ``(M, 2)``."""
+    diff = points[:, None, :] - centres[None, :, :]
+    z = -np.einsum("qmk,qmk->qm", diff, diff) / (2.0 * sigma**2)
+    top = z.max(axis=1)
+    return top + np.log(np.exp(z - top[:, None]).sum(axis=1))
+
+
+class LloydPolicy(BasePolicy):
+    """Lloyd coverage control, with a target-concentrated density in Tracking and MultiGoal.
+
+    Stateless; see the module docstring. ``centroids`` holds the last step's ``(N, 2)`` centroids.
+
+    Args:
+        context: What the policy knows of the env.
+        config: A :class:`LloydConfig`; ``None`` takes the defaults.
+    """
+
+    config_cls = LloydConfig
+
+    def __init__(self, context: PolicyContext, config: LloydConfig | None = None) -> None:
+        super().__init__(context, config)
+        side = max(self.config.lattice, math.ceil(8 * math.sqrt(context.n_agents)))
+        self._points = lattice_points(context.arena_size, side)
+        self.centroids: FloatArray | None = None
+
+    def log_density(self, view: JointView) -> FloatArray | None:
+        """The log-density on the lattice ``(Q,)``; ``None`` (uniform) in Coverage."""
+        scenario = self.context.scenario
+        if scenario == "coverage":
+            return None
+        sigma = self.config.tracking_sigma if scenario == "tracking" else self.config.multi_goal_sigma
+        return gaussian_log_density(self._points, consensus(view.targets), sigma)
+
+    def _act(self, view: JointView) -> tuple[FloatArray, FloatArray]:
+        cfg, x = self.config, view.positions
+        self.centroids = voronoi_centroids(x, self._points, self.log_density(view))
+        u = cfg.gain * (self.centroids - x)
+        speed = np.sqrt(np.einsum("ij,ij->i", u, u))
+        u *= np.minimum(1.0, cfg.max_speed / np.maximum(speed, 1e-12))[:, None]
+        p = control_to_distribution(u, cfg.pin)
+        drive = p
+        if cfg.action_map == "proportional":
+            drive = p.copy()
+            drive[:, :4] *= (np.minimum(speed, cfg.max_speed) / cfg.max_speed)[:, None]
+        return distribution_to_action(drive), p

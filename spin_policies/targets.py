@@ -1,0 +1,179 @@
+"""Goal assignment shared by SPIN and the classical baselines (SPEC §5 stage 1, §6).
+
+Three geometric rules turn the scenario's targets into one goal point per agent:
+
+* :func:`tracking_ring`: agent ``i`` holds the slot ``target + r·(cos 2πi/N, sin 2πi/N)``.
+* :func:`ring_slots_multigoal`: every agent goes to its nearest goal ``g``; among the
+  agents of ``g`` (in agent-index order) agent ``i`` has rank ``r`` of ``n_g`` and takes
+  ``g + r_ring·(cos 2πr/n_g, sin 2πr/n_g)``.
+* :func:`ranked_anchor_goals`: anchors are ranked by their coverage gap (distance to
+  the nearest agent, largest first, ties to the lower anchor index) and agent ``i``
+  takes ranked anchor ``i mod M``.
+
+**Per-agent target estimates.** Every agent reads the targets from its own
+observation, so a policy holds ``(N, M, 2)`` estimates (``JointView.targets``); with
+clean observations they agree up to float32 rounding, under noise or dropout they do
+not. Each rule therefore accepts either shared targets ``(M, 2)`` or per-agent
+estimates ``(N, M, 2)``. With estimates, the *combinatorial* part of the rule (which
+goal, which rank, which anchor) is decided on the consensus (the element-wise median
+over agents, :func:`consensus`), because a rank or a ranking is only meaningful if all
+agents agree on it; the *geometric* part (where the goal point is) uses each agent's
+own estimate of its chosen target, so noise on one agent's view moves only that
+agent's goal. All functions are vectorised over agents; the agent–goal distance
+matrices are ``N×M`` with ``M`` small.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+#: Above this many agents the anchors' nearest-agent distances use a KD-tree.
+DENSE_MAX = 128
+
+
+def consensus(targets: FloatArray) -> FloatArray:
+    """Shared targets ``(M, 2)`` from shared ``(M, 2)`` or per-agent ``(N, M, 2)`` targets.
+
+    The consensus of per-agent estimates is their element-wise median over agents
+    (robust to the outliers that coordinate dropout produces).
+    """
+    t = np.asarray(targets, dtype=np.float64)
+    if t.ndim == 2:
+        return t
+    if t.ndim == 3:
+        return np.median(t, axis=0)
+    raise ValueError(f"targets has shape {t.shape}: expected (M, 2) or (N, M, 2)")
+
+
+def _own_estimate(targets: FloatArray, index: IntArray) -> FloatArray:
+    """Agent ``i``'s estimate of target ``index[i]``: ``(N, 2)``."""
+    if targets.ndim == 2:
+        return targets[index]
+    return targets[np.arange(len(index)), index]
+
+
+def _check_inputs(positions: FloatArray, targets: FloatArray, name: str) -> tuple[FloatArray, FloatArray]:
+    x = np.asarray(positions, dtype=np.float64)
+    t = np.asarray(targets, dtype=np.float64)
+    if x.ndim != 2 or x.shape[1] != 2:
+        raise ValueError(f"positions has shape {x.shape}: expected (N, 2)")
+    if t.ndim == 2 and t.shape[1] == 2 and len(t) >= 1:
+        return x, t
+    if t.ndim == 3 and t.shape[0] == len(x) and t.shape[2] == 2 and t.shape[1] >= 1:
+        return x, t
+    raise ValueError(f"{name} has shape {t.shape}: expected (M, 2) or (N={len(x)}, M, 2) with M >= 1")
+
+
+def anchor_ranking(positions: FloatArray, anchors: FloatArray) -> IntArray:
+    """Anchor indices ``(M,)`` ordered by coverage gap, largest first.
+
+    The gap of an anchor is the distance from it to its nearest agent; ties keep
+    the lower anchor index first (a stable sort).
+
+    Args:
+        positions: ``(N, 2)`` agent positions.
+        anchors: ``(M, 2)`` shared anchors.
+    """
+    if len(positions) > DENSE_MAX:
+        gap, _ = cKDTree(positions).query(anchors, k=1)
+    else:
+        diff = anchors[:, None, :] - positions[None, :, :]
+        gap = np.sqrt(np.einsum("mnk,mnk->mn", diff, diff)).min(axis=1)
+    return np.argsort(-gap, kind="stable")
+
+
+def ranked_anchor_indices(positions: FloatArray, anchors: FloatArray) -> IntArray:
+    """The anchor index ``(N,)`` each agent takes: ranked anchor ``i mod M``."""
+    x, a = _check_inputs(positions, anchors, "anchors")
+    order = anchor_ranking(x, consensus(a))
+    return order[np.arange(len(x)) % len(order)]
+
+
+def ranked_anchor_goals(positions: FloatArray, anchors: FloatArray) -> FloatArray:
+    """Coverage goals ``(N, 2)``: agent ``i`` takes the ranked anchor ``i mod M``.
+
+    Args:
+        positions: ``(N, 2)`` agent positions (the broadcast positions).
+        anchors: ``(M, 2)`` shared anchors or ``(N, M, 2)`` per-agent estimates
+            (ranked on their consensus, each agent's goal from its own estimate).
+
+    Returns:
+        goals: ``(N, 2)``.
+    """
+    x, a = _check_inputs(positions, anchors, "anchors")
+    return _own_estimate(a, ranked_anchor_indices(x, a))
+
+
+def nearest_goal_ranks(positions: FloatArray, goals: FloatArray) -> tuple[IntArray, IntArray, IntArray]:
+    """Nearest goal, rank within it and head-count, for every agent.
+
+    Args:
+        positions: ``(N, 2)``.
+        goals: ``(M, 2)`` shared goals (ties in distance go to the lower goal index).
+
+    Returns:
+        nearest: ``(N,)`` goal index ``g_i``.
+        rank: ``(N,)`` rank ``r_i`` of agent ``i`` among the agents of ``g_i``, by agent index.
+        count: ``(N,)`` head-count ``n_{g_i}``.
+    """
+    diff = positions[:, None, :] - goals[None, :, :]
+    nearest = np.einsum("nmk,nmk->nm", diff, diff).argmin(axis=1)
+    order = np.argsort(nearest, kind="stable")
+    counts = np.bincount(nearest, minlength=len(goals))
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    rank = np.empty(len(positions), dtype=np.intp)
+    rank[order] = np.arange(len(positions)) - starts[nearest[order]]
+    return nearest, rank, counts[nearest]
+
+
+def ring_slots_multigoal(positions: FloatArray, goals: FloatArray, radius: float) -> FloatArray:
+    """MultiGoal ring slots ``(N, 2)``: ``g + radius·(cos 2πr/n_g, sin 2πr/n_g)``.
+
+    Args:
+        positions: ``(N, 2)`` agent positions.
+        goals: ``(M, 2)`` shared goals or ``(N, M, 2)`` per-agent estimates (nearest
+            goal and rank from their consensus, the centre from each agent's own estimate).
+        radius: Ring radius (the paper's 6.5); 0 sends every agent onto its goal.
+
+    Returns:
+        slots: ``(N, 2)``.
+    """
+    x, g = _check_inputs(positions, goals, "goals")
+    if not np.isfinite(radius) or radius < 0:
+        raise ValueError(f"radius={radius!r} is invalid: expected a finite number >= 0")
+    nearest, rank, count = nearest_goal_ranks(x, consensus(g))
+    angle = 2.0 * np.pi * rank / count
+    return _own_estimate(g, nearest) + radius * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+
+
+def tracking_ring(target: FloatArray, n: int, radius: float) -> FloatArray:
+    """Tracking ring slots ``(n, 2)``: ``target + radius·(cos 2πi/n, sin 2πi/n)``.
+
+    Args:
+        target: ``(2,)`` shared target or ``(n, 2)`` per-agent estimates.
+        n: Number of agents ``N``.
+        radius: Ring radius (SPIN's 9; APF's 0 puts every agent on the target).
+
+    Returns:
+        slots: ``(n, 2)``; slot ``i`` belongs to agent ``i``.
+    """
+    if not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"n={n!r} is invalid: expected an integer >= 1")
+    if not np.isfinite(radius) or radius < 0:
+        raise ValueError(f"radius={radius!r} is invalid: expected a finite number >= 0")
+    t = np.asarray(target, dtype=np.float64)
+    if t.shape not in ((2,), (n, 2)):
+        raise ValueError(f"target has shape {t.shape}: expected (2,) or ({n}, 2)")
+    angle = 2.0 * np.pi * np.arange(n) / n
+    return t + radius * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+
+
+def ring_offsets(count: int, radius: float) -> FloatArray:
+    """``count`` points ``radius·(cos 2πj/count, sin 2πj/count)`` ``(count, 2)``."""
+    angle = 2.0 * np.pi * np.arange(count) / count
+    return radius * np.stack([np.cos(angle), np.sin(angle)], axis=1)
