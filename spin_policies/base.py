@@ -67,7 +67,7 @@ class PolicyContext:
         """Read the context from a spin_envs env (parallel, wrapped or Gymnasium view)."""
         base = env.unwrapped
         if not hasattr(base, "scenario_name"):
-            base = getattr(getattr(env, "parallel_env", None), "unwrapped", base)
+            base = getattr(getattr(base, "parallel_env", None), "unwrapped", base)
         if not hasattr(base, "scenario_name"):
             raise TypeError(f"expected a spin_envs environment, got {type(env).__name__}")
         cfg = base.config
