@@ -1,0 +1,178 @@
+"""The trainer's frozen configuration (one dataclass, a docstring per field, CleanRL style)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+SCENARIOS = ("tracking", "coverage", "multi_goal")
+
+#: Evaluation seeds (the leaderboard's N = 10 seeds); training seeds are >= 10**6 and never meet them.
+EVAL_SEEDS = (100, 101, 102, 103, 104)
+
+#: Training episode ``j`` is reset with ``(seed + 1) * TRAIN_SEED_STRIDE + j``.
+TRAIN_SEED_STRIDE = 10**6
+
+
+def _req(ok: bool, name: str, value: Any, allowed: str) -> None:
+    if not ok:
+        raise ValueError(f"{name}={value!r} is invalid: expected {allowed}")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """MAPPO hyper-parameters and run settings.
+
+    One iteration collects exactly one episode (``max_cycles`` steps) in each of the
+    ``n_envs`` env copies, so ``frames_per_batch = n_envs · max_cycles`` team frames
+    (each holding ``n_agents`` agent samples for the shared actor).
+    """
+
+    scenario: str = "tracking"
+    """Scenario short name: ``"tracking"``, ``"coverage"`` or ``"multi_goal"``."""
+
+    n_agents: int = 10
+    """Number of agents ``N``; the shared actor is trained for this ``N``."""
+
+    total_frames: int = 600_000
+    """Team frames (env steps of one copy) to collect in total; rounded up to whole iterations."""
+
+    seed: int = 0
+    """Run seed: torch RNG and training episode seeds ``(seed + 1)·10⁶ + j`` (never an evaluation seed)."""
+
+    n_envs: int = 16
+    """Env copies ``E`` stepped together inside one batched TorchRL env."""
+
+    max_cycles: int = 120
+    """Episode horizon (the env's ``max_cycles``)."""
+
+    ppo_epochs: int = 4
+    """Passes of PPO over each collected batch."""
+
+    minibatch_frames: int = 384
+    """Team frames per minibatch (``× n_agents`` agent samples)."""
+
+    lr: float = 5e-4
+    """Adam learning rate (actor and critic)."""
+
+    anneal_lr: bool = True
+    """Decay the learning rate linearly to 10% of ``lr`` over ``total_frames``."""
+
+    gamma: float = 0.99
+    """Discount factor."""
+
+    gae_lambda: float = 0.95
+    """GAE λ."""
+
+    clip_epsilon: float = 0.2
+    """PPO ratio clip."""
+
+    entropy_coeff: float = 1e-3
+    """Weight of the (Monte-Carlo) entropy bonus of the TanhNormal policy."""
+
+    critic_coeff: float = 0.5
+    """Weight of the critic's loss."""
+
+    max_grad_norm: float = 1.0
+    """Gradient-norm clip, applied to actor and critic separately."""
+
+    reward_scale: float = 0.1
+    """Factor on the env's shaped team reward before GAE (keeps values near unit scale)."""
+
+    agent_credit: bool = True
+    """Give agent ``i`` its own share of the team reward (mean over agents = the team reward; see
+    ``batched_env.credit_rewards``: Tracking/MultiGoal ``R + (D − d_i)/10``, Coverage ``R·N·H_i/H``)
+    and let the critic value each agent (``state()`` plus the agent's own observation).
+    ``False``: the pure team reward and one team value for every agent."""
+
+    horizon_is_terminal: bool = True
+    """Treat the fixed horizon as terminal in GAE: the critic sees ``t / T`` in ``state()``, so the
+    horizon is part of the MDP and there is nothing to bootstrap past it."""
+
+    actor_cells: int = 128
+    """Width of the shared actor's hidden layers."""
+
+    actor_depth: int = 2
+    """Hidden layers of the actor."""
+
+    critic_cells: int = 256
+    """Width of the centralised critic's hidden layers."""
+
+    critic_depth: int = 2
+    """Hidden layers of the critic."""
+
+    initial_scale: float = 0.6
+    """Initial standard deviation of the actor's pre-tanh Normal (``biased_softplus`` bias)."""
+
+    checkpoint_every: int = 10
+    """Write ``checkpoint.pt`` every this many iterations (and at the end)."""
+
+    eval_every: int = 10
+    """Deterministic evaluation on :data:`EVAL_SEEDS` every this many iterations (and at the end)."""
+
+    eval_seeds: tuple[int, ...] = field(default=EVAL_SEEDS)
+    """Seeds of the evaluation episodes; must be below 10⁶ so that training never uses them."""
+
+    def __post_init__(self) -> None:
+        _req(self.scenario in SCENARIOS, "scenario", self.scenario, f"one of {list(SCENARIOS)}")
+        for name in ("n_agents", "total_frames", "n_envs", "max_cycles", "ppo_epochs", "minibatch_frames",
+                     "actor_cells", "actor_depth", "critic_cells", "critic_depth", "checkpoint_every", "eval_every"):
+            value = getattr(self, name)
+            _req(isinstance(value, int) and not isinstance(value, bool) and value >= 1, name, value, "an integer >= 1")
+        _req(isinstance(self.seed, int) and self.seed >= 0, "seed", self.seed, "an integer >= 0")
+        _req(self.lr > 0, "lr", self.lr, "a number > 0")
+        _req(0 < self.gamma <= 1, "gamma", self.gamma, "a number in (0, 1]")
+        _req(0 <= self.gae_lambda <= 1, "gae_lambda", self.gae_lambda, "a number in [0, 1]")
+        _req(self.clip_epsilon > 0, "clip_epsilon", self.clip_epsilon, "a number > 0")
+        _req(self.entropy_coeff >= 0, "entropy_coeff", self.entropy_coeff, "a number >= 0")
+        _req(self.max_grad_norm > 0, "max_grad_norm", self.max_grad_norm, "a number > 0")
+        _req(self.reward_scale > 0, "reward_scale", self.reward_scale, "a number > 0")
+        _req(self.initial_scale > 0, "initial_scale", self.initial_scale, "a number > 0")
+        _req(
+            self.minibatch_frames <= self.frames_per_batch, "minibatch_frames", self.minibatch_frames,
+            f"at most frames_per_batch = n_envs * max_cycles = {self.frames_per_batch}",
+        )
+        seeds = tuple(self.eval_seeds)
+        _req(
+            len(seeds) >= 1 and all(isinstance(s, int) and 0 <= s < TRAIN_SEED_STRIDE for s in seeds),
+            "eval_seeds", self.eval_seeds, f"a non-empty tuple of integers in [0, {TRAIN_SEED_STRIDE})",
+        )
+        object.__setattr__(self, "eval_seeds", seeds)
+
+    @property
+    def frames_per_batch(self) -> int:
+        """Team frames per iteration: ``n_envs · max_cycles``."""
+        return self.n_envs * self.max_cycles
+
+    @property
+    def n_iterations(self) -> int:
+        """Iterations needed to reach ``total_frames``."""
+        return -(-self.total_frames // self.frames_per_batch)
+
+    @property
+    def train_seed_base(self) -> int:
+        """Seed of training episode 0; episode ``j`` uses ``train_seed_base + j``."""
+        return (self.seed + 1) * TRAIN_SEED_STRIDE
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (for checkpoints and logs)."""
+        out = dataclasses.asdict(self)
+        out["eval_seeds"] = list(self.eval_seeds)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "TrainConfig":
+        """Inverse of :meth:`to_dict`; an unknown key is an error."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"unknown TrainConfig field(s) {unknown}; valid fields: {sorted(names)}")
+        data = dict(data)
+        if "eval_seeds" in data:
+            data["eval_seeds"] = tuple(data["eval_seeds"])
+        return cls(**data)
+
+    def replace(self, **changes: Any) -> "TrainConfig":
+        """A copy with some fields changed (validated)."""
+        return dataclasses.replace(self, **changes)

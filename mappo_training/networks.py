@@ -1,0 +1,156 @@
+"""Actor and critic: a shared-parameter ``MultiAgentMLP`` actor and a centralised critic on ``state()``.
+
+Observations and states are raw arena units (positions up to 100), so both networks
+start with a fixed, non-learned affine scaling (:class:`FixedScale`) that maps every
+feature to roughly unit range; the scale depends only on the env config, so a
+checkpoint needs no running statistics.
+
+Actor: ``obs (…, N, obs_dim) → FixedScale → MultiAgentMLP(centralized=False,
+share_params=True) → (loc, scale) (…, N, 5)``, a ``TanhNormal`` with ``low=0, high=1``
+over the action box ``[hold, left, right, down, up]``; its deterministic action is
+``(tanh(loc) + 1) / 2``.
+
+Critic: ``state (…, S) → features → MLP → V (…, 1)``, broadcast to every agent
+``(…, N, 1)`` (one team value, SPEC §7). The features are the scaled state plus every
+agent's position relative to every target (``N·M·2``), which the critic would
+otherwise have to learn to subtract. With ``per_agent=True`` (agent credit, see
+``TrainConfig.agent_credit``) the shared MLP instead takes ``[features, own scaled
+observation]`` per agent and returns one value per agent.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict.nn import NormalParamExtractor, TensorDictModule
+from torch import nn
+from torchrl.modules import MLP, MultiAgentMLP, ProbabilisticActor, TanhNormal
+
+from spin_envs.core import observation_layout
+
+OBS_KEY = ("agents", "observation")
+ACTION_KEY = ("agents", "action")
+LOG_PROB_KEY = ("agents", "action_log_prob")
+VALUE_KEY = ("agents", "state_value")
+
+
+class FixedScale(nn.Module):
+    """``y = (x − offset) / scale`` with constant buffers of shape ``(features,)``."""
+
+    def __init__(self, offset: np.ndarray, scale: np.ndarray) -> None:
+        super().__init__()
+        self.register_buffer("offset", torch.as_tensor(offset, dtype=torch.float32))
+        self.register_buffer("scale", torch.as_tensor(scale, dtype=torch.float32))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self.offset) / self.scale
+
+
+def observation_scaling(env_info: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Offset and scale ``(obs_dim,)`` for one agent's observation.
+
+    Own position → ``[−1, 1]``; velocity / ``max_speed``; relative targets / ``L/4``;
+    relative peers / ``sense_radius``; the peer mask unchanged.
+    """
+    half = env_info["arena_size"] / 2.0
+    lay = observation_layout(env_info["n_targets"], env_info["k_max"])
+    offset = np.zeros(env_info["obs_dim"])
+    scale = np.ones(env_info["obs_dim"])
+    offset[lay["position"]], scale[lay["position"]] = half, half
+    scale[lay["velocity"]] = env_info["max_speed"]
+    scale[lay["targets"]] = env_info["arena_size"] / 4.0
+    scale[lay["peers"]] = env_info["sense_radius"]
+    return offset, scale
+
+
+class CriticNet(nn.Module):
+    """``state (…, S) → V (…, N, 1)``, the same value for every agent.
+
+    ``state`` layout (``SwarmEnv.state``): positions ``2N``, velocities ``2N``,
+    targets ``2M``, ``t / T``.
+    """
+
+    def __init__(self, env_info: dict[str, Any], cells: int, depth: int, per_agent: bool = False) -> None:
+        super().__init__()
+        self.per_agent = per_agent
+        n, m, size = env_info["n_agents"], env_info["n_targets"], env_info["arena_size"]
+        self.n_agents, self.n_targets = n, m
+        s_dim = 4 * n + 2 * m + 1
+        offset = np.concatenate([np.full(2 * n, size / 2), np.zeros(2 * n), np.full(2 * m, size / 2), [0.0]])
+        scale = np.concatenate([np.full(2 * n, size / 2), np.full(2 * n, env_info["max_speed"]),
+                                np.full(2 * m, size / 2), [1.0]])
+        self.scale_state = FixedScale(offset, scale)
+        self.rel_scale = size / 4.0
+        own = env_info["obs_dim"] if per_agent else 0
+        self.scale_obs = FixedScale(*observation_scaling(env_info)) if per_agent else None
+        self.mlp = MLP(in_features=s_dim + 2 * n * m + own, out_features=1, depth=depth, num_cells=cells,
+                       activation_class=nn.Tanh)
+
+    def forward(self, state: torch.Tensor, obs: torch.Tensor | None = None) -> torch.Tensor:
+        n, m = self.n_agents, self.n_targets
+        pos = state[..., : 2 * n].unflatten(-1, (n, 1, 2))
+        tgt = state[..., 4 * n : 4 * n + 2 * m].unflatten(-1, (1, m, 2))
+        rel = ((tgt - pos) / self.rel_scale).flatten(-3)
+        features = torch.cat([self.scale_state(state), rel], dim=-1)
+        if self.per_agent:
+            features = features.unsqueeze(-2).expand(*features.shape[:-1], n, features.shape[-1])
+            return self.mlp(torch.cat([features, self.scale_obs(obs)], dim=-1))
+        value = self.mlp(features)
+        return value.unsqueeze(-2).expand(*value.shape[:-1], n, 1)
+
+
+def actor_net(env_info: dict[str, Any], cells: int, depth: int, initial_scale: float,
+              n_agents: int | None = None) -> nn.Sequential:
+    """``obs (…, N, obs_dim) → (loc, scale)``; ``n_agents`` may differ from training (shared parameters)."""
+    n = env_info["n_agents"] if n_agents is None else n_agents
+    return nn.Sequential(
+        FixedScale(*observation_scaling(env_info)),
+        MultiAgentMLP(
+            n_agent_inputs=env_info["obs_dim"], n_agent_outputs=2 * 5, n_agents=n, centralized=False,
+            share_params=True, depth=depth, num_cells=cells, activation_class=nn.Tanh,
+        ),
+        NormalParamExtractor(scale_mapping=f"biased_softplus_{initial_scale}"),
+    )
+
+
+def make_actor(net: nn.Module) -> ProbabilisticActor:
+    """Wrap the actor net as a TorchRL probabilistic actor (log-prob under ``("agents", "action_log_prob")``)."""
+    module = TensorDictModule(net, in_keys=[OBS_KEY], out_keys=[("agents", "loc"), ("agents", "scale")])
+    return ProbabilisticActor(
+        module=module,
+        in_keys=[("agents", "loc"), ("agents", "scale")],
+        out_keys=[ACTION_KEY],
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": 0.0, "high": 1.0},
+        return_log_prob=True,
+        log_prob_key=LOG_PROB_KEY,
+    )
+
+
+def make_critic(env_info: dict[str, Any], cells: int, depth: int, per_agent: bool = False) -> TensorDictModule:
+    """The centralised critic as a module ``"state" (+ own observation) → ("agents", "state_value")``."""
+    in_keys: list[Any] = ["state", OBS_KEY] if per_agent else ["state"]
+    return TensorDictModule(CriticNet(env_info, cells, depth, per_agent), in_keys=in_keys, out_keys=[VALUE_KEY])
+
+
+def deterministic_action(net: nn.Module, obs: torch.Tensor) -> torch.Tensor:
+    """Mean action ``(…, N, 5)`` in ``[0, 1]``: the TanhNormal's deterministic sample ``(tanh(loc) + 1) / 2``."""
+    loc, _ = net(obs)
+    return (torch.tanh(loc) + 1.0) / 2.0
+
+
+def env_info_of(env: Any) -> dict[str, Any]:
+    """The sizes and scales the networks need, from a ``SwarmEnv`` (or a batched env's first copy)."""
+    cfg = env.config
+    return {
+        "scenario": env.scenario_name,
+        "n_agents": cfg.n_agents,
+        "n_targets": env.n_targets,
+        "k_max": cfg.k_max,
+        "obs_dim": env.obs_dim,
+        "arena_size": float(cfg.arena_size),
+        "max_speed": float(cfg.max_speed),
+        "sense_radius": float(cfg.sense_radius),
+    }

@@ -1,0 +1,72 @@
+"""Training curves from a run's ``train_log.csv`` and ``eval_log.csv``.
+
+Usage::
+
+    python -m mappo_training.plot runs/tracking runs/coverage runs/multi_goal --out docs
+
+writes ``docs/mappo_<scenario>.png`` per run: the mean training episode return (team
+reward summed over 120 steps) and the deterministic evaluation's final task metric
+(and, for Coverage, the Lloyd coverage cost) against team frames.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+METRIC_LABEL = {
+    "tracking": "final mean distance to target (lower is better)",
+    "coverage": "final spatial entropy (higher is better)",
+    "multi_goal": "final mean distance to nearest goal (lower is better)",
+}
+
+
+def _read(path: Path) -> dict[str, list[float]]:
+    with path.open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    return {k: [float(r[k]) for r in rows] for k in (rows[0] if rows else {})}
+
+
+def plot_run(run_dir: str | Path, out_dir: str | Path) -> Path:
+    """Write ``mappo_<scenario>.png`` for one run folder; returns its path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    run_dir, out_dir = Path(run_dir), Path(out_dir)
+    scenario = json.loads((run_dir / "summary.json").read_text())["scenario"]
+    train, ev = _read(run_dir / "train_log.csv"), _read(run_dir / "eval_log.csv")
+    panels = 3 if scenario == "coverage" else 2
+    fig, axes = plt.subplots(1, panels, figsize=(4.2 * panels, 3.4), constrained_layout=True)
+    axes[0].plot(train["frames"], train["episode_return"], lw=1)
+    axes[0].set(xlabel="team frames", ylabel="training episode return", title=f"{scenario}: return")
+    axes[1].errorbar(ev["frames"], ev["final_mean"], yerr=ev["final_std"], lw=1, capsize=2)
+    axes[1].axhline(ev["initial_mean"][0], ls="--", c="grey", lw=1, label="initial state")
+    axes[1].set(xlabel="team frames", ylabel=METRIC_LABEL[scenario], title="deterministic eval, seeds 100–104")
+    if scenario == "coverage":
+        axes[2].errorbar(ev["frames"], ev["lloyd_final_mean"], yerr=ev["lloyd_final_std"], lw=1, capsize=2)
+        axes[2].axhline(ev["lloyd_initial_mean"][0], ls="--", c="grey", lw=1, label="initial state")
+        axes[2].set(xlabel="team frames", ylabel="final Lloyd coverage cost H (lower is better)", title="Lloyd cost")
+        axes[2].legend()
+    axes[1].legend()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / f"mappo_{scenario}.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description="Plot MAPPO training curves.")
+    parser.add_argument("runs", nargs="+", type=Path, help="run folders (with train_log.csv, eval_log.csv)")
+    parser.add_argument("--out", type=Path, default=Path("docs"))
+    args = parser.parse_args(argv)
+    for run in args.runs:
+        print(plot_run(run, args.out))
+
+
+if __name__ == "__main__":
+    main()

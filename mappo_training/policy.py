@@ -1,0 +1,154 @@
+"""``MappoPolicy``: a trained MAPPO actor behind the spin_policies protocol.
+
+The policy runs the shared actor on the stacked joint observation and returns its
+deterministic (mean) action ``(tanh(loc) + 1) / 2``, or a sample with
+``deterministic=False``. It exposes no behaviour distribution over ``[N, S, E, W, pin]``
+(:meth:`behaviour_distribution` returns ``None``), so the evaluator scores its policy
+entropy on the action normalised to sum 1 (SPEC §4).
+
+Shipped checkpoints (``mappo_training/checkpoints/{scenario}.pt``) were trained at
+``N = 10``; see ``docs/mappo.md`` for the commands that produced them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from mappo_training.checkpoint import CheckpointError, check_compatible, load_checkpoint
+from mappo_training.config import TrainConfig
+from mappo_training.networks import actor_net, deterministic_action
+from spin_policies.base import PolicyContext, stack_observations, to_action_dict
+
+
+def shipped_checkpoint(scenario: str) -> Path:
+    """Path of the checkpoint shipped in the package for ``scenario``."""
+    path = Path(str(resources.files("mappo_training") / "checkpoints" / f"{scenario}.pt"))
+    if not path.is_file():
+        raise CheckpointError(
+            f"no shipped MAPPO checkpoint for scenario {scenario!r} ({path}); train one with "
+            f"`spin-mappo-train --scenario {scenario} --out DIR` and load it with MappoPolicy.from_checkpoint"
+        )
+    return path
+
+
+@dataclass(frozen=True)
+class MappoPolicyConfig:
+    """Options of :class:`MappoPolicy`.
+
+    Attributes:
+        checkpoint: A checkpoint file; ``None`` takes the shipped one for the env's scenario.
+        deterministic: Act with the mean action (the evaluation mode); else sample.
+        allow_other_n: Run an actor trained at another ``N`` (its parameters are shared across
+            agents, so it accepts any ``N``; its quality there is not what it was trained for).
+    """
+
+    checkpoint: str | None = None
+    deterministic: bool = True
+    allow_other_n: bool = False
+
+
+class MappoPolicy:
+    """A trained MAPPO actor obeying the policy protocol (``reset`` / ``act`` / ``act_array``).
+
+    Args:
+        payload: A loaded checkpoint (training or policy-only).
+        context: The env the policy will act in; ``None`` takes the checkpoint's own
+            scenario and ``N``.
+        config: Options; ``None`` takes the defaults.
+        source: Where the payload came from (for error messages).
+
+    Raises:
+        CheckpointError: if the checkpoint is for another scenario, ``N`` or observation size.
+    """
+
+    def __init__(self, payload: dict[str, Any], context: PolicyContext | None = None,
+                 config: MappoPolicyConfig | None = None, source: str = "checkpoint") -> None:
+        torch.set_num_threads(1)
+        self.config = config if config is not None else MappoPolicyConfig()
+        info = dict(payload["env_info"])
+        if context is None:
+            context = PolicyContext(
+                scenario=payload["scenario"], n_agents=payload["n_agents"], n_targets=info["n_targets"],
+                k_max=info["k_max"], arena_size=info["arena_size"], sense_radius=info["sense_radius"],
+                agents=tuple(f"agent_{i}" for i in range(payload["n_agents"])),
+            )
+        check_compatible(payload, context.scenario, context.n_agents, context.obs_dim, where=source,
+                         allow_other_n=self.config.allow_other_n)
+        if context.arena_size != info["arena_size"] and not self.config.allow_other_n:
+            raise CheckpointError(
+                f"{source} was trained in arena_size={info['arena_size']}, not {context.arena_size}"
+            )
+        self.context = context
+        self.source = source
+        train_cfg = TrainConfig.from_dict(payload["config"])
+        self.net = actor_net(info, train_cfg.actor_cells, train_cfg.actor_depth, train_cfg.initial_scale,
+                             n_agents=context.n_agents)
+        self.net.load_state_dict(payload["actor"])
+        self.net.eval()
+        self.trained_iteration = payload.get("iteration")
+        self.trained_frames = payload.get("frames")
+        self._generator = torch.Generator().manual_seed(0)
+
+    # ------------------------------------------------------------ constructors
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, env: Any = None, **overrides: Any) -> "MappoPolicy":
+        """Load a checkpoint file; with ``env``, refuse it unless it fits that env."""
+        config = _config(overrides, checkpoint=str(path))
+        context = PolicyContext.from_env(env) if env is not None else None
+        return cls(load_checkpoint(path), context, config, source=f"checkpoint {path}")
+
+    @classmethod
+    def for_env(cls, env: Any, **overrides: Any) -> "MappoPolicy":
+        """The policy for ``env``: the shipped checkpoint of its scenario, or ``checkpoint=PATH``."""
+        config = _config(overrides)
+        context = PolicyContext.from_env(env)
+        path = Path(config.checkpoint) if config.checkpoint is not None else shipped_checkpoint(context.scenario)
+        return cls(load_checkpoint(path), context, config, source=f"checkpoint {path}")
+
+    # ---------------------------------------------------------------- protocol
+    def reset(self, seed: int | None = None) -> None:
+        """Stateless between steps; ``seed`` reseeds the sampler used when ``deterministic=False``."""
+        if seed is not None:
+            self._generator.manual_seed(int(seed))
+
+    def act(self, observations: dict[str, Any]) -> dict[str, NDArray[np.float32]]:
+        """Joint observation dict → joint action dict ``{agent: (5,) float32 in [0, 1]}``."""
+        return to_action_dict(self.act_array(stack_observations(observations, self.context)), self.context)
+
+    def act_array(self, obs: NDArray[np.floating]) -> NDArray[np.float32]:
+        """Stacked observations ``(N, obs_dim)`` → actions ``(N, 5)`` in ``[0, 1]``."""
+        obs = np.asarray(obs, dtype=np.float32)
+        n, d = self.context.n_agents, self.context.obs_dim
+        if obs.shape != (n, d):
+            raise ValueError(
+                f"observations have shape {obs.shape}: this policy was built for {self.context.scenario} "
+                f"with N={n} (expected ({n}, {d}))"
+            )
+        with torch.no_grad():
+            x = torch.from_numpy(obs)
+            if self.config.deterministic:
+                action = deterministic_action(self.net, x)
+            else:
+                loc, scale = self.net(x)
+                pre = loc + scale * torch.randn(loc.shape, generator=self._generator)
+                action = (torch.tanh(pre) + 1.0) / 2.0
+        return np.clip(action.numpy(), 0.0, 1.0)
+
+    def behaviour_distribution(self) -> None:
+        """``None``: MAPPO has no distribution over the 5 basis behaviours (see the module doc)."""
+        return None
+
+
+def _config(overrides: dict[str, Any], **defaults: Any) -> MappoPolicyConfig:
+    names = [f.name for f in fields(MappoPolicyConfig)]
+    unknown = sorted(set(overrides) - set(names))
+    if unknown:
+        raise TypeError(f"unknown option(s) {unknown} for MappoPolicyConfig; valid options: {names}")
+    return MappoPolicyConfig(**{**defaults, **overrides})

@@ -1,0 +1,297 @@
+"""MAPPO on TorchRL 0.14: ``Collector`` over :class:`BatchedSwarmEnv`, ``ClipPPOLoss``, GAE.
+
+One iteration = one episode in each of the ``n_envs`` copies (``n_envs · 120`` team
+frames), then ``ppo_epochs`` passes of minibatch PPO. The advantage of every agent
+comes from GAE on the team reward with the centralised critic's team value; it is
+normalised once per batch (not per minibatch, hence ``normalize_advantage=False`` in
+the loss). Outputs in ``out_dir``:
+
+* ``checkpoint.pt``: written atomically every ``checkpoint_every`` iterations and at the end.
+* ``train_log.csv``: one row per iteration (frames, returns, losses, entropy, lr, speed).
+* ``eval_log.csv``: one row per evaluation (deterministic, on ``eval_seeds``).
+* ``summary.json``: config, wall time and the last evaluation.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import random
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict.nn import set_composite_lp_aggregate
+from torchrl.collectors import Collector
+from torchrl.objectives import ClipPPOLoss, ValueEstimators
+
+from mappo_training.batched_env import BatchedSwarmEnv
+from mappo_training.checkpoint import CheckpointError, check_compatible, load_checkpoint, save_checkpoint
+from mappo_training.config import TrainConfig
+from mappo_training.evaluate import evaluate_net
+from mappo_training.networks import (
+    ACTION_KEY, LOG_PROB_KEY, VALUE_KEY, actor_net, env_info_of, make_actor, make_critic,
+)
+
+CHECKPOINT_NAME = "checkpoint.pt"
+TRAIN_FIELDS = ("iteration", "frames", "wall_s", "episode_return", "final_reward", "loss_objective",
+                "loss_critic", "loss_entropy", "entropy", "kl_approx", "clip_fraction", "lr", "frames_per_s")
+EVAL_FIELDS = ("iteration", "frames", "wall_s", "final_mean", "final_std", "initial_mean", "lloyd_final_mean",
+               "lloyd_final_std", "lloyd_initial_mean", "return_mean")
+
+
+class Trainer:
+    """Builds the env, networks, loss and optimiser for a :class:`TrainConfig`.
+
+    Args:
+        config: The run's configuration.
+        out_dir: Folder for checkpoints and logs (created).
+    """
+
+    def __init__(self, config: TrainConfig, out_dir: str | Path) -> None:
+        torch.set_num_threads(1)
+        set_composite_lp_aggregate(False).set()
+        self.config = cfg = config
+        self.out_dir = Path(out_dir)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        torch.manual_seed(cfg.seed)
+        self.env = BatchedSwarmEnv(cfg.scenario, n_envs=cfg.n_envs, seed=cfg.train_seed_base,
+                                   agent_credit=cfg.agent_credit, n_agents=cfg.n_agents, max_cycles=cfg.max_cycles)
+        self.env_info = env_info_of(self.env.copies[0])
+        self.actor_net = actor_net(self.env_info, cfg.actor_cells, cfg.actor_depth, cfg.initial_scale)
+        self.actor = make_actor(self.actor_net)
+        self.critic = make_critic(self.env_info, cfg.critic_cells, cfg.critic_depth, per_agent=cfg.agent_credit)
+        self.loss = ClipPPOLoss(
+            self.actor, self.critic, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.entropy_coeff,
+            critic_coeff=cfg.critic_coeff, loss_critic_type="l2", normalize_advantage=False,
+        )
+        self.loss.set_keys(reward=("agents", "reward"), action=ACTION_KEY, sample_log_prob=LOG_PROB_KEY,
+                           value=VALUE_KEY, done=("agents", "done"), terminated=("agents", "terminated"))
+        self.loss.make_value_estimator(ValueEstimators.GAE, gamma=cfg.gamma, lmbda=cfg.gae_lambda)
+        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr)
+        self.actor_params = list(self.actor_net.parameters())
+        self.critic_params = list(self.critic.parameters())
+        self.iteration = 0
+        self.frames = 0
+        self.wall_s = 0.0
+        self.last_eval: dict[str, Any] | None = None
+
+    @property
+    def checkpoint_path(self) -> Path:
+        return self.out_dir / CHECKPOINT_NAME
+
+    # ------------------------------------------------------------ checkpoints
+    def state_payload(self) -> dict[str, Any]:
+        """Everything needed to resume (see :mod:`mappo_training.checkpoint`)."""
+        return {
+            "kind": "train",
+            "scenario": self.config.scenario,
+            "n_agents": self.config.n_agents,
+            "obs_dim": self.env_info["obs_dim"],
+            "env_info": self.env_info,
+            "config": self.config.to_dict(),
+            "actor": self.actor_net.state_dict(),
+            "critic": self.critic.module.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "iteration": self.iteration,
+            "frames": self.frames,
+            "wall_s": self.wall_s,
+            # Iteration i plays episodes i·E … i·E + E − 1 (the collector has already reset the
+            # copies for the next iteration when we save), so a resumed collector starts here.
+            "episode_counter": self.iteration * self.config.n_envs,
+            "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()},
+            "eval": self.last_eval,
+        }
+
+    def save(self) -> Path:
+        """Write ``checkpoint.pt`` atomically."""
+        return save_checkpoint(self.state_payload(), self.checkpoint_path)
+
+    def restore(self, payload: dict[str, Any]) -> None:
+        """Load networks, optimiser, progress and RNG states from a training checkpoint."""
+        if payload["kind"] != "train":
+            raise CheckpointError("cannot resume from a policy-only checkpoint: it holds no critic or optimiser")
+        check_compatible(payload, self.config.scenario, self.config.n_agents, self.env_info["obs_dim"])
+        self.actor_net.load_state_dict(payload["actor"])
+        self.critic.module.load_state_dict(payload["critic"])
+        self.optimizer.load_state_dict(payload["optimizer"])
+        self.iteration = int(payload["iteration"])
+        self.frames = int(payload["frames"])
+        self.wall_s = float(payload.get("wall_s", 0.0))
+        self.last_eval = payload.get("eval")
+        self.env.episode_counter = int(payload["episode_counter"])
+        rng = payload["rng"]
+        torch.set_rng_state(rng["torch"])
+        np.random.set_state(rng["numpy"])
+        random.setstate(rng["python"])
+
+    # ---------------------------------------------------------------- training
+    def _lr_at(self, frames: int) -> float:
+        if not self.config.anneal_lr:
+            return self.config.lr
+        frac = min(frames / max(self.config.n_iterations * self.config.frames_per_batch, 1), 1.0)
+        return self.config.lr * (1.0 - 0.9 * frac)
+
+    def _prepare(self, data: Any) -> None:
+        """Agent-level done flags, GAE and batch-normalised advantages, in place on ``(E, T)`` data."""
+        shape = data.get(("next", "agents", "reward")).shape
+        done = data.get(("next", "done")).unsqueeze(-1).expand(shape)
+        terminated = done if self.config.horizon_is_terminal else data.get(("next", "terminated")).unsqueeze(-1).expand(shape)
+        data.set(("next", "agents", "done"), done.clone())
+        data.set(("next", "agents", "terminated"), terminated.clone())
+        data.set(("next", "agents", "reward"), data.get(("next", "agents", "reward")) * self.config.reward_scale)
+        with torch.no_grad():
+            self.loss.value_estimator(data, params=self.loss.critic_network_params,
+                                      target_params=self.loss.target_critic_network_params)
+        adv = data.get("advantage")
+        data.set("advantage", (adv - adv.mean()) / (adv.std() + 1e-8))
+
+    def _update(self, data: Any) -> dict[str, float]:
+        cfg = self.config
+        flat = data.reshape(-1)
+        sums: dict[str, float] = {}
+        count = 0
+        for _ in range(cfg.ppo_epochs):
+            order = torch.randperm(flat.shape[0])
+            for start in range(0, flat.shape[0] - cfg.minibatch_frames + 1, cfg.minibatch_frames):
+                batch = flat[order[start : start + cfg.minibatch_frames]]
+                out = self.loss(batch)
+                total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+                self.optimizer.zero_grad(set_to_none=True)
+                total.backward()
+                torch.nn.utils.clip_grad_norm_(self.actor_params, cfg.max_grad_norm)
+                torch.nn.utils.clip_grad_norm_(self.critic_params, cfg.max_grad_norm)
+                self.optimizer.step()
+                for key in ("loss_objective", "loss_critic", "loss_entropy", "entropy", "kl_approx", "clip_fraction"):
+                    sums[key] = sums.get(key, 0.0) + float(out[key].detach().mean())
+                count += 1
+        return {k: v / max(count, 1) for k, v in sums.items()}
+
+    def evaluate(self) -> dict[str, Any]:
+        """Deterministic evaluation on ``config.eval_seeds``."""
+        cfg = self.config
+        return evaluate_net(self.actor_net, cfg.scenario, cfg.eval_seeds, n_agents=cfg.n_agents, max_cycles=cfg.max_cycles)
+
+    def run(self, progress: bool = True, stop_after_iterations: int | None = None) -> dict[str, Any]:
+        """Train until ``total_frames``; returns the summary.
+
+        Args:
+            progress: Show a tqdm bar.
+            stop_after_iterations: Stop after this many iterations of this call without a
+                final checkpoint, as if the process had been killed (for tests).
+        """
+        from tqdm import tqdm
+
+        cfg = self.config
+        start_iteration = self.iteration
+        remaining = cfg.n_iterations - self.iteration
+        train_log = _CsvLog(self.out_dir / "train_log.csv", TRAIN_FIELDS, self.iteration)
+        eval_log = _CsvLog(self.out_dir / "eval_log.csv", EVAL_FIELDS, self.iteration)
+        bar = tqdm(total=cfg.n_iterations * cfg.frames_per_batch, initial=self.frames, unit="frames",
+                   disable=not progress, desc=f"mappo {cfg.scenario}", dynamic_ncols=True)
+        summary: dict[str, Any] = {}
+        if remaining > 0:
+            rng_state = torch.get_rng_state()
+            collector = Collector(self.env, self.actor, frames_per_batch=cfg.frames_per_batch,
+                                  total_frames=remaining * cfg.frames_per_batch,
+                                  auto_register_policy_transforms=False)
+            torch.set_rng_state(rng_state)  # building the collector must not shift the run's RNG stream
+            tick = time.perf_counter()
+            done_here = 0
+            for data in collector:
+                reward = data.get(("next", "agents", "reward"))[..., 0].mean(-1)  # the team reward
+                episode_return, final_reward = float(reward.sum(-1).mean()), float(reward[:, -1].mean())
+                lr = self._lr_at(self.frames)
+                for group in self.optimizer.param_groups:
+                    group["lr"] = lr
+                self._prepare(data)
+                stats = self._update(data)
+                collector.update_policy_weights_()
+                self.iteration += 1
+                self.frames += cfg.frames_per_batch
+                now = time.perf_counter()
+                self.wall_s += now - tick
+                train_log.write({"iteration": self.iteration, "frames": self.frames, "wall_s": round(self.wall_s, 2),
+                                 "episode_return": episode_return, "final_reward": final_reward, **stats, "lr": lr,
+                                 "frames_per_s": cfg.frames_per_batch / max(now - tick, 1e-9)})
+                last = self.iteration == cfg.n_iterations
+                if self.iteration % cfg.eval_every == 0 or last:
+                    ev = self.evaluate()
+                    self.last_eval = {"iteration": self.iteration, "frames": self.frames, **ev}
+                    eval_log.write({k: self.last_eval.get(k, round(self.wall_s, 2)) for k in EVAL_FIELDS})
+                    bar.set_postfix(eval_final=f"{ev['final_mean']:.3f}", ret=f"{episode_return:.1f}")
+                done_here += 1
+                if stop_after_iterations is not None and done_here >= stop_after_iterations and not last:
+                    bar.update(cfg.frames_per_batch)
+                    break
+                if self.iteration % cfg.checkpoint_every == 0 or last:
+                    self.save()
+                bar.update(cfg.frames_per_batch)
+                tick = time.perf_counter()
+            collector.shutdown()
+        bar.close()
+        summary = {
+            "scenario": cfg.scenario,
+            "config": cfg.to_dict(),
+            "start_iteration": start_iteration,
+            "iteration": self.iteration,
+            "frames": self.frames,
+            "wall_s": self.wall_s,
+            "eval": self.last_eval,
+        }
+        if self.iteration == cfg.n_iterations:
+            (self.out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+        return summary
+
+
+class _CsvLog:
+    """Append rows to a CSV; on resume, rows past the resumed iteration are dropped."""
+
+    def __init__(self, path: Path, fields: tuple[str, ...], keep_until: int) -> None:
+        self.path, self.fields = path, fields
+        rows: list[dict[str, str]] = []
+        if keep_until > 0 and path.exists():
+            with path.open(newline="") as fh:
+                rows = [r for r in csv.DictReader(fh) if int(r["iteration"]) <= keep_until]
+        with path.open("w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=fields)
+            writer.writeheader()
+            writer.writerows(rows)
+
+    def write(self, row: dict[str, Any]) -> None:
+        with self.path.open("a", newline="") as fh:
+            csv.DictWriter(fh, fieldnames=self.fields, extrasaction="ignore").writerow(
+                {k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()}
+            )
+
+
+def train(config: TrainConfig, out_dir: str | Path, resume: bool = False, progress: bool = True,
+          stop_after_iterations: int | None = None) -> dict[str, Any]:
+    """Train (or resume) a MAPPO run.
+
+    Args:
+        config: Run configuration. On resume the checkpoint's config is used, except
+            ``total_frames``, which is taken from ``config`` (so a run can be extended).
+        out_dir: Folder for ``checkpoint.pt`` and the logs.
+        resume: Continue from ``out_dir/checkpoint.pt`` (its iteration, optimiser and RNG states).
+        progress: Show a tqdm bar.
+        stop_after_iterations: See :meth:`Trainer.run`.
+
+    Raises:
+        CheckpointError: on resume, if the checkpoint is missing, corrupt, or for another
+            scenario or ``N``.
+    """
+    if resume:
+        payload = load_checkpoint(Path(out_dir) / CHECKPOINT_NAME)
+        saved = TrainConfig.from_dict(payload["config"])
+        if saved.scenario != config.scenario:
+            raise CheckpointError(
+                f"{Path(out_dir) / CHECKPOINT_NAME} is a {saved.scenario} run; cannot resume it as {config.scenario}"
+            )
+        trainer = Trainer(saved.replace(total_frames=config.total_frames), out_dir)
+        trainer.restore(payload)
+    else:
+        trainer = Trainer(config, out_dir)
+    return trainer.run(progress=progress, stop_after_iterations=stop_after_iterations)
