@@ -85,10 +85,11 @@ def _herm(x: CArray) -> CArray:
 def _densities(cores: list[CArray]) -> tuple[CArray, NDArray[np.bool_]]:
     """Batched one-site densities by environment contraction, O(m·d·χ³) per clique.
 
-    Each core is first scaled to unit Frobenius norm, so no environment can overflow; the
-    left environments are also rescaled to unit trace (scales cancel in the normalised
-    densities). A left transfer step whose trace falls to roundoff level marks the clique's
-    state as zero-norm. Tiny tensors make numpy's per-call overhead dominant, hence explicit
+    Each core is first scaled to unit Frobenius norm, so no environment can grow (a transfer
+    step never raises the trace); the left environments are also rescaled to unit trace, and
+    the right ones, which only shrink, are left alone (they could underflow only on chains of
+    hundreds of cores). Scales cancel in the normalised densities. A left transfer step whose
+    trace falls to roundoff level marks the clique's state as zero-norm. Tiny tensors make numpy's per-call overhead dominant, hence explicit
     ``matmul`` on reshaped views rather than ``einsum``.
 
     Args:
@@ -137,13 +138,12 @@ def _densities(cores: list[CArray]) -> tuple[CArray, NDArray[np.bool_]]:
         for k in range(m - 1, -1, -1):
             core = cores[k]
             _, bl, d, br = core.shape
-            full = halves[k] if env is None else np.matmul(halves[k].reshape(n_batch, bl * d, br), env)
-            # rho[b, s, s'] = sum_{a', r'} full[b, a', s, r'] conj(core[b, a', s', r'])
-            rho[:, k] = np.matmul(full.reshape(core.shape), conj[k].swapaxes(-1, -2)).sum(axis=1)
+            # right[b, a, s, r'] = sum_r core[b, a, s, r] env_right[b, r, r']
+            right = core if env is None else np.matmul(core.reshape(n_batch, bl * d, br), env).reshape(core.shape)
+            # The left environment is Hermitian, so sum_a' env_left[a, a'] conj(core[a', s', r'])
+            # = conj(half[a, s', r']), and rho[b, s, s'] = sum_{a, r'} right[b, a, s, r'] conj(half[b, a, s', r']).
+            rho[:, k] = np.matmul(right, halves[k].conj().swapaxes(-1, -2)).sum(axis=1)
             if k > 0:
-                right = core.reshape(n_batch, bl * d, br)
-                if env is not None:
-                    right = np.matmul(right, env)
                 bra_env = conj[k].reshape(n_batch, bl, d * br).swapaxes(1, 2)
                 env = np.matmul(right.reshape(n_batch, bl, d * br), bra_env)
         rho = _herm(rho)
