@@ -2,13 +2,26 @@
 
 Usage::
 
-    OMP_NUM_THREADS=1 python benchmarks/baseline_rollouts.py --seeds 20 [--policies apf cbba lloyd]
+    OMP_NUM_THREADS=1 python benchmarks/baseline_rollouts.py --seeds 20 \\
+        [--policies apf cbba] [--layout prototype] [--dynamics prototype]
 
 Each run: ``spin_envs.make(scenario, n_agents=N, reward_mode="zero")``, ``env.reset(seed=s)``,
-``policy.reset(s)``, ``max_cycles`` steps, then the env's primary metric on the true final
-state (``env.unwrapped.task_metric()``: Tracking mean agent–target distance, Coverage
-spatial entropy, MultiGoal mean nearest-goal distance). Prints a Markdown table with the
-mean ± population std over seeds, the paper's value and the relative difference.
+``policy.reset(s)``, ``max_cycles`` steps, then the primary metric on the true final state
+(``env.unwrapped.task_metric()``: Tracking mean agent–target distance, Coverage spatial
+entropy, MultiGoal mean nearest-goal distance). Prints a Markdown table with the mean ±
+population std over seeds, the paper's value and the difference, and the policy entropy
+(nats, of ``behaviour_distribution()``, mean over agents and steps).
+
+Two switches isolate where the env departs from the authors' prototype (both read off
+``tests/data/golden_prototype_n10.npz``, see ``docs/baselines.md``):
+
+* ``--layout prototype`` draws the MultiGoal goals and Coverage anchors at the prototype's
+  cell centres and passes them through ``reset(options={"targets": …})``;
+* ``--dynamics prototype`` steps the world with :func:`prototype_step`, the prototype's
+  pair-by-pair body exclusion, instead of ``env.step`` (observations are still built by
+  ``spin_envs.core.build_observations``; the target path is read from the env's task, a
+  benchmark-only use of a private attribute). ``--check-dynamics`` verifies it against
+  every recorded transition of the golden file.
 """
 
 from __future__ import annotations
@@ -22,27 +35,124 @@ import numpy as np
 
 import spin_envs
 import spin_policies
+from spin_envs import core
 
 SCENARIOS = ("tracking", "coverage", "multi_goal")
 PAPER_NAMES = {"apf": "APF", "cbba": "CBBA", "spin": "SPIN"}
-TABLE1 = Path(__file__).resolve().parents[1] / "leaderboard" / "data" / "paper_table1.csv"
+ROOT = Path(__file__).resolve().parents[1]
+TABLE1 = ROOT / "leaderboard" / "data" / "paper_table1.csv"
+GOLDEN = ROOT / "tests" / "data" / "golden_prototype_n10.npz"
 
 
-def paper_values() -> dict[tuple[str, str], float]:
-    """``{(scenario, METHOD): final}`` from the paper's Table 1 (shipped with the leaderboard)."""
+def paper_values(column: str = "final") -> dict[tuple[str, str], float]:
+    """``{(scenario, METHOD): value}`` of a column of the paper's Table 1 (shipped with the leaderboard)."""
     with TABLE1.open() as fh:
-        return {(r["scenario"], r["method"]): float(r["final"]) for r in csv.DictReader(fh)}
+        return {(r["scenario"], r["method"]): float(r[column]) for r in csv.DictReader(fh)}
 
 
-def rollout(policy_name: str, scenario: str, seed: int, n_agents: int) -> float:
-    """Final primary metric of one episode."""
+def entropy(p: np.ndarray) -> float:
+    """Mean over agents of the Shannon entropy (nats) of the rows of ``p``."""
+    return float(-(p * np.log(np.clip(p, 1e-300, None))).sum(axis=1).mean())
+
+
+def prototype_targets(scenario: str, seed: int) -> np.ndarray | None:
+    """Targets laid out as in the prototype; ``None`` for Tracking, whose path matches the env's.
+
+    The prototype puts the MultiGoal goals at the *centres* of the 4 cells of the 2×2 grid
+    over ``[16, 84]²`` (33 and 67 per axis) and the Coverage anchors at the centres of the 9
+    cells of the 3×3 grid over ``[14, 86]²`` (26, 50, 74), each jittered, in random order;
+    ``spin_envs`` (at the time of writing) puts them on the grid lines (16/84, 14/50/86).
+    """
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(7,)))
+    if scenario == "multi_goal":
+        axis, jitter, count = np.array([33.0, 67.0]), 5.0, 3
+    elif scenario == "coverage":
+        axis, jitter, count = np.array([26.0, 50.0, 74.0]), 6.0, 9
+    else:
+        return None
+    cells = np.array([[x, y] for y in axis for x in axis])
+    return cells[rng.permutation(len(cells))[:count]] + rng.uniform(-jitter, jitter, size=(count, 2))
+
+
+def prototype_step(x: np.ndarray, v: np.ndarray, actions: np.ndarray, cfg: spin_envs.WorldConfig, tol: float = 1e-6):
+    """The prototype's world step: SPEC §2 with body exclusion pair by pair, in index order.
+
+    Each sweep visits the pairs ``i < j`` in order; a pair closer than ``2r − tol`` is pushed
+    apart by half the penetration each, both velocities × 0.6, both clamped into the arena;
+    up to 3 sweeps, stopping after a sweep without a push. The tolerance stands for the
+    prototype's rounding: without it a just-separated pair (distance 4 − 1e-15) is pushed
+    again and its velocities damped twice, which the recorded traces do not show.
+    A plain double loop (a reference, N = 10).
+    """
+    v = cfg.velocity_retention * v + cfg.accel_gain * core.actions_to_accel(actions)
+    speed = np.linalg.norm(v, axis=1)
+    fast = speed > cfg.max_speed
+    v[fast] *= (cfg.max_speed / speed[fast])[:, None]
+    x = x + v
+    core.bounce(x, v, cfg)
+    gap = cfg.min_distance
+    for _ in range(cfg.exclusion_sweeps):
+        pushed = False
+        for i in range(len(x)):
+            for j in range(i + 1, len(x)):
+                diff = x[i] - x[j]
+                dist = float(np.linalg.norm(diff))
+                if 1e-9 < dist < gap - tol:
+                    push = 0.5 * (gap - dist) * diff / dist
+                    x[i] += push
+                    x[j] -= push
+                    v[[i, j]] *= cfg.push_velocity_factor
+                    x[i] = np.clip(x[i], 0.0, cfg.arena_size)
+                    x[j] = np.clip(x[j], 0.0, cfg.arena_size)
+                    pushed = True
+        if not pushed:
+            break
+    return x, v
+
+
+def check_dynamics() -> None:
+    """Step every recorded golden state with its recorded action through both world steps."""
+    cfg = spin_envs.CoverageConfig()
+    with np.load(GOLDEN) as data:
+        keys = sorted(k[: -len("_positions")] for k in data.files if k.endswith("_positions"))
+        worst = {"env": [0.0, 0], "prototype": [0.0, 0]}
+        total = 0
+        for key in keys:
+            pos, vel, act = data[f"{key}_positions"], data[f"{key}_velocities"], data[f"{key}_actions"]
+            for t in range(len(act)):
+                total += 1
+                for name, step in (("env", core.step_dynamics), ("prototype", prototype_step)):
+                    x, v = step(pos[t].copy(), vel[t].copy(), act[t], cfg)
+                    err = max(np.abs(x - pos[t + 1]).max(), np.abs(v - vel[t + 1]).max())
+                    worst[name][0] = max(worst[name][0], err)
+                    worst[name][1] += err > 1e-5
+    for name, (err, bad) in worst.items():
+        print(f"{name:>9} dynamics: {bad} of {total} recorded transitions off by > 1e-5 (max {err:.2e})")
+
+
+def rollout(
+    policy_name: str, scenario: str, seed: int, n_agents: int, layout: str = "env", dynamics: str = "env"
+) -> tuple[float, float]:
+    """Final primary metric of one episode and its policy entropy averaged over steps."""
     env = spin_envs.make(scenario, n_agents=n_agents, reward_mode="zero")
-    obs, _ = env.reset(seed=seed)
+    targets = prototype_targets(scenario, seed) if layout == "prototype" else None
+    obs, _ = env.reset(seed=seed, options=None if targets is None else {"targets": targets})
     policy = spin_policies.make(policy_name, env)
     policy.reset(seed)
-    while env.agents:
-        obs, *_ = env.step(policy.act(obs))
-    return env.unwrapped.task_metric()
+    entropies = []
+    if dynamics == "env":
+        while env.agents:
+            obs, *_ = env.step(policy.act(obs))
+            entropies.append(entropy(policy.behaviour_distribution()))
+        return env.unwrapped.task_metric(), float(np.mean(entropies))
+    base, cfg = env.unwrapped, env.unwrapped.config
+    x, v = base.positions, base.velocities
+    for t in range(cfg.max_cycles):
+        o = core.build_observations(x, v, base.scenario.targets_at(base._task, t, cfg), cfg)
+        x, v = prototype_step(x, v, policy.act_array(o), cfg)
+        entropies.append(entropy(policy.behaviour_distribution()))
+    final = base.scenario.targets_at(base._task, cfg.max_cycles, cfg)
+    return base.scenario.task_metric(x, final, cfg), float(np.mean(entropies))
 
 
 def main() -> None:
@@ -50,25 +160,36 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=20, help="seeds 0 … seeds-1")
     parser.add_argument("--n-agents", type=int, default=10)
     parser.add_argument("--policies", nargs="+", default=["apf", "cbba", "cbba_local", "lloyd"])
+    parser.add_argument("--layout", choices=["env", "prototype"], default="env", help="target layout")
+    parser.add_argument("--dynamics", choices=["env", "prototype"], default="env", help="world step")
+    parser.add_argument("--check-dynamics", action="store_true", help="check both steps on the golden traces")
     args = parser.parse_args()
-    paper = paper_values()
-    print(f"N = {args.n_agents}, seeds 0..{args.seeds - 1}, reward_mode='zero'\n")
-    print("| scenario | policy | ours (mean ± std) | paper | difference |")
-    print("|---|---|---|---|---|")
+    if args.check_dynamics:
+        check_dynamics()
+        return
+    paper, paper_entropy = paper_values(), paper_values("policy_entropy")
+    at_paper_n = args.n_agents == 10
+    print(f"N = {args.n_agents}, seeds 0..{args.seeds - 1}, layout={args.layout}, dynamics={args.dynamics}\n")
+    print("| scenario | policy | ours (mean ± std) | paper | difference | policy entropy (paper) |")
+    print("|---|---|---|---|---|---|")
     for scenario in SCENARIOS:
         for name in args.policies:
             start = time.perf_counter()
-            values = np.array([rollout(name, scenario, s, args.n_agents) for s in range(args.seeds)])
-            ref = paper.get((scenario, PAPER_NAMES.get(name, "")))
-            if ref is None or args.n_agents != 10:
-                diff = "–"
+            runs = np.array(
+                [rollout(name, scenario, s, args.n_agents, args.layout, args.dynamics) for s in range(args.seeds)]
+            )
+            values, ent = runs[:, 0], runs[:, 1].mean()
+            ref = paper.get((scenario, PAPER_NAMES.get(name, ""))) if at_paper_n else None
+            ref_ent = paper_entropy.get((scenario, PAPER_NAMES.get(name, ""))) if at_paper_n else None
+            if ref is None:
+                ref_s, diff = "–", "–"
             elif scenario == "coverage":
-                diff = f"{values.mean() - ref:+.3f}"
+                ref_s, diff = f"{ref:.3f}", f"{values.mean() - ref:+.3f}"
             else:
-                diff = f"{100 * (values.mean() - ref) / ref:+.1f}%"
-            ref_s = f"{ref:.3f}" if ref is not None and args.n_agents == 10 else "–"
+                ref_s, diff = f"{ref:.3f}", f"{100 * (values.mean() - ref) / ref:+.1f}%"
+            ent_s = f"{ent:.3f}" + (f" ({ref_ent:.3f})" if ref_ent is not None else "")
             print(
-                f"| {scenario} | {name} | {values.mean():.3f} ± {values.std():.3f} | {ref_s} | {diff} |"
+                f"| {scenario} | {name} | {values.mean():.3f} ± {values.std():.3f} | {ref_s} | {diff} | {ent_s} |"
                 f"  <!-- {time.perf_counter() - start:.1f}s -->"
             )
 
