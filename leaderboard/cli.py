@@ -1,0 +1,384 @@
+"""``spin-leaderboard``: reproduce the paper's tables and figures, and score your own policy.
+
+Subcommands (``run`` is the default): ``run`` (Table 1), ``stress`` (Table 2),
+``robustness`` (Figs 5–6), ``scaling`` (Fig 4), ``tensor-bench`` (Fig 3) and
+``diagnostics`` (Fig 2). Each writes into ``--out`` (default ``results/<subcommand>``):
+``results.jsonl`` (one record per episode, appended as each finishes; a rerun of the same
+command skips what is there), ``table.md``, ``table.csv``, ``summary.csv`` (every metric,
+mean and std) and PNG figures. Exit status: 0, or 1 if some cells failed (the others
+still complete), 2 for bad arguments.
+"""
+
+from __future__ import annotations
+
+import os
+
+# Small matrices run fastest single-threaded, and parallel workers must not oversubscribe.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Sequence  # noqa: E402
+from dataclasses import replace  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+from leaderboard import figures, tables  # noqa: E402
+from leaderboard._io import atomic_write_text  # noqa: E402
+from leaderboard.factories import validate_policy_name  # noqa: E402
+from leaderboard.parallel import SweepResult, run_sweep  # noqa: E402
+from leaderboard.store import ResultStore, format_markdown_table, summarize, write_table  # noqa: E402
+from leaderboard.sweeps import COUPLINGS, DEFAULT_POLICIES, DEFAULTS, build_plan, validate_scenario  # noqa: E402
+from leaderboard.tensor_bench import STATES, run_tensor_bench  # noqa: E402
+
+SUBCOMMANDS = {
+    "run": "Table 1: the three scenarios x the policies x 5 seeds at N = 10, T = 120, next to the paper's numbers",
+    "stress": "Table 2: crowded swarms, N = 25, 50, 75, 100, 3 seeds; final metric, P90 and MAD",
+    "robustness": "Figs 5-6: Gaussian noise sigma in {0, .5, 1, 2, 4} and dropout r in {0, .1, .25, .4, .6}; Tracking, MultiGoal",
+    "scaling": "Fig 4: controller-step and full-loop runtime and final metrics for N = 4 ... 32 (use --workers 1 for timing)",
+    "tensor-bench": "Fig 3: one-site densities by MPS contraction vs explicit enumeration, clique sizes 2-6",
+    "diagnostics": "Fig 2: six panels per scenario: task metric, clique count, clique size, policy entropy over time, ...",
+}
+_TABLES = {
+    "run": tables.table1,
+    "stress": tables.stress_table,
+    "robustness": tables.robustness_table,
+    "scaling": tables.scaling_table,
+    "diagnostics": tables.diagnostics_table,
+}
+
+
+def _arg_type(check: Any) -> Any:
+    def parse(text: str) -> Any:
+        try:
+            return check(text)
+        except ValueError as err:
+            raise argparse.ArgumentTypeError(str(err)) from None
+
+    parse.__name__ = getattr(check, "__name__", "value")
+    return parse
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise ValueError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+def _nonneg_float(text: str) -> float:
+    value = float(text)
+    if not value >= 0:
+        raise ValueError(f"expected a number >= 0, got {text!r}")
+    return value
+
+
+def _add_sweep_flags(p: argparse.ArgumentParser, study: str) -> None:
+    d = DEFAULTS[study]
+    g = p.add_argument_group("what to run (defaults are the paper's)")
+    g.add_argument(
+        "--scenarios",
+        nargs="+",
+        type=_arg_type(validate_scenario),
+        metavar="S",
+        help=f"scenarios: tracking, coverage, multi_goal, or registered ids (default: {' '.join(d.scenarios)})",
+    )
+    g.add_argument(
+        "--policies",
+        nargs="+",
+        type=_arg_type(validate_policy_name),
+        metavar="P",
+        help="policies: built-in names (spin apf cbba cbba_local lloyd random mappo) or module:factory; "
+        f"named policies always run (default: {' '.join(DEFAULT_POLICIES)}, leaving out any that "
+        "cannot be built here, e.g. mappo without a checkpoint, with a note)",
+    )
+    g.add_argument(
+        "--policy",
+        action="append",
+        default=[],
+        type=_arg_type(validate_policy_name),
+        metavar="MODULE:FACTORY",
+        help="add a third-party policy: an importable factory(env) -> policy obeying the spin_policies "
+        "protocol (the current directory is on sys.path); repeatable",
+    )
+    g.add_argument(
+        "--seeds", type=_arg_type(_positive_int), metavar="K", help=f"number of seeds (default: {len(d.seeds)})"
+    )
+    g.add_argument("--first-seed", type=int, default=0, metavar="S", help="seeds are S, S+1, ..., S+K-1 (default: 0)")
+    g.add_argument(
+        "--n",
+        nargs="+",
+        type=_arg_type(_positive_int),
+        metavar="N",
+        help=f"swarm sizes (default: {' '.join(map(str, d.n_agents))})",
+    )
+    g.add_argument("--steps", type=_arg_type(_positive_int), metavar="T", help=f"horizon (default: {d.steps})")
+    g.add_argument(
+        "--noise",
+        nargs="+",
+        type=_arg_type(_nonneg_float),
+        metavar="SIGMA",
+        help=f"Gaussian observation-noise levels (default: {' '.join(map(str, d.noise))})",
+    )
+    g.add_argument(
+        "--dropout",
+        nargs="+",
+        type=_arg_type(_nonneg_float),
+        metavar="R",
+        help=f"coordinate-dropout rates (default: {' '.join(map(str, d.dropout))})"
+        + ("; noise and dropout levels are swept one at a time" if study == "robustness" else ""),
+    )
+    g.add_argument(
+        "--coupling",
+        nargs="+",
+        choices=COUPLINGS,
+        metavar="MODE",
+        help="SPIN coupling modes, one SPIN row each: product (the paper's) and/or interference (default: product)",
+    )
+    g.add_argument(
+        "--mapper",
+        choices=("paper", "trained"),
+        default="paper",
+        help="SPIN's frozen mapper: paper (the prototype's weights) or trained (default: paper)",
+    )
+
+
+def _add_run_flags(p: argparse.ArgumentParser, study: str) -> None:
+    g = p.add_argument_group("how to run")
+    default_workers = 1 if study in ("scaling", "tensor-bench") else max(1, min(os.cpu_count() or 1, 8))
+    if study != "tensor-bench":
+        g.add_argument(
+            "--workers",
+            type=_arg_type(_positive_int),
+            default=default_workers,
+            metavar="W",
+            help=f"local worker processes; results are identical for any W (default: {default_workers}"
+            + (": timings are measured" if study == "scaling" else "")
+            + ")",
+        )
+        g.add_argument(
+            "--backend",
+            choices=("process", "ray"),
+            default="process",
+            help="process: local processes; ray: Ray tasks (pip install 'spin-bench[ray]') (default: process)",
+        )
+        g.add_argument(
+            "--address",
+            metavar="ADDR",
+            help="Ray cluster to join (e.g. 'auto' or 'ray://host:10001'); default: start a local one",
+        )
+    g.add_argument("--out", type=Path, metavar="DIR", help=f"output folder (default: results/{study})")
+    g.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    g.add_argument("--no-figures", action="store_true", help="write the tables only")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``spin-leaderboard`` argument parser."""
+    parser = argparse.ArgumentParser(
+        prog="spin-leaderboard",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Score swarm policies on the spin-bench scenarios and reproduce the SPIN paper's tables and figures.",
+        epilog="Without a subcommand, 'run' is meant: 'spin-leaderboard --seeds 2' is 'spin-leaderboard run --seeds 2'.\n"
+        "Every subcommand takes reduced sizes for a quick look (e.g. --seeds 2 --n 25); see\n"
+        "'spin-leaderboard SUBCOMMAND --help' for its own defaults. Outputs: DIR/results.jsonl\n"
+        "(resumable), table.md, table.csv, summary.csv and PNG figures.",
+    )
+    sub = parser.add_subparsers(dest="study", metavar="SUBCOMMAND")
+    for name, text in SUBCOMMANDS.items():
+        p = sub.add_parser(name, help=text, description=text)
+        if name == "tensor-bench":
+            g = p.add_argument_group("what to run")
+            g.add_argument(
+                "--sizes",
+                nargs="+",
+                type=_arg_type(_positive_int),
+                default=[2, 3, 4, 5, 6],
+                metavar="M",
+                help="clique sizes, 1 ... 9 (default: 2 3 4 5 6)",
+            )
+            g.add_argument(
+                "--states",
+                nargs="+",
+                choices=STATES,
+                default=list(STATES),
+                metavar="STATE",
+                help="clique states: product (chi = 2, SPIN's product mode), interference (chi = 2), "
+                "pairwise (chi = rank W <= 5) (default: all)",
+            )
+            g.add_argument(
+                "--seeds",
+                type=_arg_type(_positive_int),
+                default=3,
+                metavar="K",
+                help="random states per cell (default: 3)",
+            )
+            g.add_argument(
+                "--repeats",
+                type=_arg_type(_positive_int),
+                default=20,
+                metavar="R",
+                help="timing repeats per state; the best is kept (default: 20)",
+            )
+        else:
+            _add_sweep_flags(p, name)
+        _add_run_flags(p, name)
+    parser.epilog += "\n\n" + _flag_help(
+        sub.choices["run"], "flags of 'run' (stress, robustness, scaling and diagnostics take the same)"
+    )
+    parser.epilog += "\n\n" + _flag_help(
+        sub.choices["tensor-bench"], "flags of 'tensor-bench' (and --out, --no-progress, --no-figures)", "what to run"
+    )
+    return parser
+
+
+def _flag_help(parser: argparse.ArgumentParser, heading: str, group_title: str | None = None) -> str:
+    """The option list of ``parser`` (without its usage line; one group only if named), for the top-level help."""
+    formatter = parser._get_formatter()
+    formatter.start_section(heading)
+    for group in parser._action_groups:
+        if group_title is not None and group.title != group_title:
+            continue
+        formatter.add_arguments([a for a in group._group_actions if a.option_strings and a.dest != "help"])
+    formatter.end_section()
+    return formatter.format_help().rstrip()
+
+
+def _config(args: argparse.Namespace) -> Any:
+    d = DEFAULTS[args.study]
+    policies = tuple(args.policies) if args.policies else d.policies
+    policies = tuple(dict.fromkeys(policies + tuple(args.policy)))
+    seeds = d.seeds if args.seeds is None else tuple(range(args.first_seed, args.first_seed + args.seeds))
+    if args.seeds is None and args.first_seed:
+        seeds = tuple(s + args.first_seed for s in d.seeds)
+    return replace(
+        d,
+        scenarios=tuple(args.scenarios or d.scenarios),
+        policies=policies,
+        policies_explicit=bool(args.policies),
+        seeds=seeds,
+        n_agents=tuple(args.n or d.n_agents),
+        steps=args.steps or d.steps,
+        noise=tuple(args.noise or d.noise),
+        dropout=tuple(args.dropout or d.dropout),
+        couplings=tuple(args.coupling or d.couplings),
+        mapper=args.mapper,
+    )
+
+
+def _write_outputs(out: Path, study: str, rows: tuple, records: list[dict[str, Any]], failures_md: str) -> str:
+    md_rows, csv_rows, columns = rows
+    text = format_markdown_table(md_rows, columns)
+    atomic_write_text(out / "table.md", text + failures_md)
+    write_table(out / "table.csv", csv_rows)
+    flat = [
+        {k: v for k, v in r.items() if not isinstance(v, (dict, list))}
+        | {f"timing_{k}": v for k, v in r.get("timing", {}).items()}
+        for r in records
+    ]
+    write_table(out / "summary.csv", summarize(flat))
+    return text
+
+
+def _figures(study: str, records: list[dict[str, Any]], out: Path) -> list[Path]:
+    if not records:
+        return []
+    if study == "run":
+        return [figures.run_figure(records, out / "table1.png")]
+    if study == "stress":
+        return [figures.stress_figure(records, out / "stress.png")]
+    if study == "robustness":
+        return [
+            figures.noise_figure(records, out / "robustness_noise.png"),
+            figures.dropout_figure(records, out / "robustness_dropout.png"),
+        ]
+    if study == "scaling":
+        return [figures.scaling_figure(records, out / "scaling.png")]
+    if study == "tensor-bench":
+        return [figures.tensor_figure(records, out / "tensor_bench.png")]
+    scenarios = list(dict.fromkeys(r["scenario"] for r in records))
+    return [figures.diagnostics_figure(records, s, out / f"diagnostics_{s}.png") for s in scenarios]
+
+
+def _failures_section(result: SweepResult) -> str:
+    if not result.failures:
+        return ""
+    lines = ["", "Failed cells (rerun the command to retry them):", ""]
+    grouped: dict[tuple[str, str], int] = {}
+    for f in result.failures:
+        grouped[(tables.label(f.spec.key_fields()), f.message)] = (
+            grouped.get((tables.label(f.spec.key_fields()), f.message), 0) + 1
+        )
+    lines += [f"- {policy}: {count} episode(s): {message}" for (policy, message), count in grouped.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _sweep(args: argparse.Namespace, out: Path) -> tuple[list[dict[str, Any]], SweepResult | None]:
+    if args.study == "tensor-bench":
+        draws = tuple(range(args.seeds))
+        return run_tensor_bench(
+            ResultStore(out / "results.jsonl"),
+            args.sizes,
+            args.states,
+            draws,
+            args.repeats,
+            progress=not args.no_progress,
+        ), None
+    plan = build_plan(args.study, _config(args))
+    for note in plan.notes:
+        print(note, file=sys.stderr)
+    result = run_sweep(
+        plan.specs,
+        ResultStore(out / "results.jsonl"),
+        workers=args.workers,
+        backend=args.backend,
+        address=args.address,
+        progress=not args.no_progress,
+        desc=args.study,
+    )
+    errors = out / "errors.jsonl"
+    if result.failures:
+        atomic_write_text(
+            errors, "".join(json.dumps({**f.spec.key_fields(), "error": f.message}) + "\n" for f in result.failures)
+        )
+    elif errors.exists():
+        errors.unlink()
+    return result.records, result
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``spin-leaderboard`` and ``python -m leaderboard``."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or (argv[0] not in SUBCOMMANDS and argv[0] not in ("-h", "--help")):
+        argv = ["run", *argv]
+    if os.getcwd() not in sys.path:  # a third-party policy module may live in the current directory
+        sys.path.insert(0, os.getcwd())
+    args = build_parser().parse_args(argv)
+    out = args.out or Path("results") / args.study
+    start = time.perf_counter()
+    try:
+        records, result = _sweep(args, out)
+    except (ValueError, RuntimeError) as err:
+        print(f"spin-leaderboard: error: {err}", file=sys.stderr)
+        return 2
+    table_fn = tables.tensor_table if args.study == "tensor-bench" else _TABLES[args.study]
+    failures_md = _failures_section(result) if result else ""
+    text = _write_outputs(out, args.study, table_fn(records), records, failures_md) if records else ""
+    pngs = [] if args.no_figures else _figures(args.study, records, out)
+    print(text + failures_md, end="")
+    if args.study == "run":
+        print("\nPolicy Ent. is the entropy at the last step (the paper's); Δ ± σ over seeds (population std).")
+    reused = result.reused if result else 0
+    failed = len(result.failures) if result else 0
+    unit = "cells" if args.study == "tensor-bench" else "episodes"
+    print(
+        f"\n{len(records)} {unit} ({reused} from an earlier run, {failed} failed) in "
+        f"{time.perf_counter() - start:.1f} s; wrote {out}/results.jsonl, table.md, table.csv, summary.csv"
+        + "".join(f", {p.name}" for p in pngs)
+    )
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

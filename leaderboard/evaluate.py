@@ -1,0 +1,397 @@
+"""The evaluator: every policy, built-in or third-party, is scored by this one module.
+
+An episode is a pure function of its :class:`EpisodeSpec`: the env is built and reset from
+the spec's seed (so every policy sees the same start, targets and observation noise), the
+policy is reset with the same seed, and the metrics of SPEC §4 are computed from the env's
+ground truth (``env.unwrapped.positions`` / ``targets``), never from the possibly noisy
+observations the policy acted on.
+
+Per-episode record (one JSON object in ``results.jsonl``):
+
+- key fields: ``scenario``, ``policy``, ``n_agents``, ``seed``, ``steps``, ``noise_sigma``,
+  ``dropout_rate``, ``coupling`` (SPIN only), ``variant`` (non-default options, else null);
+- metrics, top level (so that :func:`leaderboard.store.summarize` aggregates them):
+  ``initial``/``final`` task metric, ``improvement`` (``initial − final``; Coverage
+  ``final − initial``), ``p90``/``mad`` of the final per-agent distances to the target /
+  nearest goal / nearest anchor, ``path_length``, ``policy_entropy`` (mean over the T steps
+  of the per-step mean over agents), ``policy_entropy_final`` (last step only: the
+  prototype's and the paper's "Policy Ent."), ``spatial_entropy``, ``voronoi_variance``,
+  ``lloyd_cost``, ``coverage_ratio``, ``min_distance`` and ``overlaps`` (final state),
+  ``min_distance_episode`` (over all T + 1 states), ``overlaps_episode`` (overlapping pairs
+  summed over the T + 1 states), ``steps_to_90``, ``clique_count_final``,
+  ``clique_size_final`` and, for MultiGoal, ``goal_balance`` (agents per goal);
+- ``traces``: per-state ``task``, ``clique_count``, ``clique_size`` (length T + 1), per-step
+  ``policy_entropy`` (length T), ``final_positions`` and ``final_targets``;
+- ``timing``: wall-clock seconds (kept apart: they are the only fields that differ between
+  two runs of the same spec);
+- ``version`` and ``git_revision`` of the code that produced it.
+
+Cliques are computed for every policy alike, from the true positions, with SPIN's own
+topology (:func:`spin_policies.topology.build_topology`: radius graph R = 15, ``k_max = 8``
+nearest kept, mutual edges only, maximal cliques, an isolated agent is a clique of one).
+"""
+
+from __future__ import annotations
+
+import functools
+import subprocess
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import spin_envs
+from leaderboard import metrics as M
+from leaderboard.factories import PolicyError, build_policy
+from spin_policies.topology import build_topology
+
+__all__ = ["EpisodeSpec", "PolicyError", "evaluate", "provenance", "rollout", "run_episode", "score"]
+
+#: Tolerance on the action box: float32 rounding of a value in [0, 1] stays inside it.
+_ACTION_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """Everything that determines one episode (picklable, hashable).
+
+    Attributes:
+        scenario: ``"tracking"``, ``"coverage"`` or ``"multi_goal"`` (or a registered id).
+        policy: A built-in name (``spin_policies.POLICIES``) or ``"module:factory"``.
+        n_agents: Swarm size ``N``.
+        seed: Seeds the env's reset, its stress wrappers and the policy's ``reset``.
+        steps: Horizon ``T``.
+        noise_sigma: Gaussian observation noise (0: none).
+        dropout_rate: Coordinate dropout rate (0: none).
+        coupling: SPIN's coupling mode; ``None`` for every other policy.
+        variant: A label for non-default options (part of the episode's identity); derived
+            from ``env_options`` when they are given without one.
+        policy_options: Config overrides for a built-in policy, as sorted ``(name, value)``.
+        env_options: Config overrides for the env, as sorted ``(name, value)``.
+    """
+
+    scenario: str
+    policy: str
+    n_agents: int = 10
+    seed: int = 0
+    steps: int = 120
+    noise_sigma: float = 0.0
+    dropout_rate: float = 0.0
+    coupling: str | None = None
+    variant: str | None = None
+    policy_options: tuple[tuple[str, Any], ...] = ()
+    env_options: tuple[tuple[str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        # Env overrides change the episode, so they must be part of its identity in the store.
+        if self.env_options and self.variant is None:
+            object.__setattr__(self, "variant", ",".join(f"{k}={v}" for k, v in sorted(self.env_options)))
+
+    def key_fields(self) -> dict[str, Any]:
+        """The record's identity fields (see :data:`leaderboard.store.KEY_FIELDS`)."""
+        return {
+            "scenario": self.scenario,
+            "policy": self.policy,
+            "n_agents": self.n_agents,
+            "seed": self.seed,
+            "steps": self.steps,
+            "noise_sigma": float(self.noise_sigma),
+            "dropout_rate": float(self.dropout_rate),
+            "coupling": self.coupling,
+            "variant": self.variant,
+        }
+
+    def make_env(self) -> Any:
+        """The (possibly stress-wrapped) parallel env of this episode."""
+        return spin_envs.make(
+            self.scenario,
+            noise_sigma=self.noise_sigma,
+            dropout_rate=self.dropout_rate,
+            n_agents=self.n_agents,
+            max_cycles=self.steps,
+            **dict(self.env_options),
+        )
+
+
+@dataclass
+class Rollout:
+    """Ground-truth arrays of one episode.
+
+    Attributes:
+        positions: ``(T + 1, N, 2)`` true positions before each step and at the end.
+        targets: ``(T + 1, M, 2)`` true targets at the same times.
+        entropies: ``(T,)`` mean policy entropy over agents at each step (nats).
+        act_seconds: ``(T,)`` wall time of each ``policy.act`` call.
+        env_seconds: ``(T,)`` wall time of each ``env.step`` call.
+    """
+
+    positions: NDArray[np.float64]
+    targets: NDArray[np.float64]
+    entropies: NDArray[np.float64]
+    act_seconds: NDArray[np.float64] = field(repr=False)
+    env_seconds: NDArray[np.float64] = field(repr=False)
+
+
+def _check_actions(actions: Any, agents: Sequence[str], who: str) -> NDArray[np.float64]:
+    """Validate a joint action dict against ``Box(0, 1, (5,))`` per agent; return ``(N, 5)``."""
+    if not isinstance(actions, Mapping):
+        raise PolicyError(f"policy {who!r} returned {type(actions).__name__}: expected a dict keyed by agent")
+    if set(actions) != set(agents):
+        missing = [a for a in agents if a not in actions][:5]
+        unknown = sorted(map(str, set(actions) - set(agents)))[:5]
+        raise PolicyError(f"policy {who!r} returned actions for the wrong agents: missing {missing}, unknown {unknown}")
+    rows = []
+    for agent in agents:
+        try:
+            row = np.asarray(actions[agent], dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise PolicyError(f"policy {who!r}: action of {agent} is not numeric ({err})") from None
+        if row.shape != (5,):
+            raise PolicyError(f"policy {who!r}: action of {agent} has shape {row.shape}, expected (5,)")
+        if not np.all(np.isfinite(row)) or row.min() < -_ACTION_TOL or row.max() > 1 + _ACTION_TOL:
+            raise PolicyError(
+                f"policy {who!r}: action of {agent} is {np.round(row, 4).tolist()}, outside the action space "
+                "Box(0, 1, (5,)) [hold, left, right, down, up]"
+            )
+        rows.append(row)
+    return np.stack(rows)
+
+
+def _step_entropy(policy: Any, actions: NDArray[np.float64], who: str) -> float:
+    """Mean over agents of the entropy of the behaviour distribution, else of the normalised action."""
+    getter = getattr(policy, "behaviour_distribution", None)
+    dist = getter() if callable(getter) else None
+    if dist is None:
+        return M.policy_entropy(M.action_as_distribution(actions))
+    dist = np.asarray(dist, dtype=np.float64)
+    if dist.ndim != 2 or dist.shape[0] != actions.shape[0] or not np.all(np.isfinite(dist)) or dist.min() < 0:
+        raise PolicyError(
+            f"policy {who!r}: behaviour_distribution() must return finite non-negative (N, K) rows, got shape {dist.shape}"
+        )
+    return M.policy_entropy(dist)
+
+
+def rollout(env: Any, policy: Any, seed: int, steps: int | None = None, who: str = "policy") -> Rollout:
+    """Roll ``policy`` through ``env`` for one episode and record the ground truth.
+
+    Args:
+        env: A spin_envs parallel env (possibly stress-wrapped).
+        policy: Anything with ``reset(seed)`` and ``act(obs_dict) -> action dict``.
+        seed: Seeds ``env.reset`` and ``policy.reset``.
+        steps: Steps to take (default: the env's horizon).
+        who: The policy's name, for error messages.
+
+    Raises:
+        PolicyError: if the policy returns actions outside the action space.
+    """
+    base = env.unwrapped
+    horizon = base.max_cycles if steps is None else int(steps)
+    obs, _ = env.reset(seed=seed)
+    policy.reset(seed)
+    agents = list(base.possible_agents)
+    positions, targets = [base.positions], [base.targets]
+    entropies, act_s, env_s = np.zeros(horizon), np.zeros(horizon), np.zeros(horizon)
+    for t in range(horizon):
+        t0 = time.perf_counter()
+        actions = policy.act(obs)
+        t1 = time.perf_counter()
+        array = _check_actions(actions, agents, who)
+        entropies[t] = _step_entropy(policy, array, who)
+        t2 = time.perf_counter()
+        obs, _, _, truncations, _ = env.step(actions)
+        env_s[t], act_s[t] = time.perf_counter() - t2, t1 - t0
+        positions.append(base.positions)
+        targets.append(base.targets)
+        if t + 1 < horizon and truncations and all(truncations.values()):
+            raise ValueError(f"the env truncated after {t + 1} steps, before steps={horizon}")
+    return Rollout(np.stack(positions), np.stack(targets), entropies, act_s, env_s)
+
+
+def score(
+    run: Rollout,
+    scenario: str,
+    arena_size: float = 100.0,
+    sense_radius: float = 15.0,
+    k_max: int = 8,
+    body_radius: float = 2.0,
+) -> dict[str, Any]:
+    """The metrics of SPEC §4 (and the traces) from a :class:`Rollout`'s ground truth.
+
+    Args:
+        run: The episode's arrays.
+        scenario: ``"tracking"``, ``"coverage"`` or ``"multi_goal"``.
+        arena_size: Arena side ``L``.
+        sense_radius: Radius of the clique graph and of ``coverage_ratio``.
+        k_max: Neighbour cap of the clique graph.
+        body_radius: Overlaps count pairs closer than twice this.
+    """
+    pos, tgt = run.positions, run.targets
+    task = np.array([M.task_metric(scenario, p, g, arena_size) for p, g in zip(pos, tgt)])
+    topologies = [build_topology(p, sense_radius, k_max) for p in pos]
+    final_pos, final_tgt = pos[-1], tgt[-1]
+    p90, mad = M.p90_and_mad(M.task_distances(scenario, final_pos, final_tgt))
+    up = M.higher_is_better(scenario)
+    min_d = 2.0 * body_radius
+    record: dict[str, Any] = {
+        "initial": float(task[0]),
+        "final": float(task[-1]),
+        "improvement": float(task[-1] - task[0]) if up else float(task[0] - task[-1]),
+        "p90": p90,
+        "mad": mad,
+        "path_length": M.path_length(pos),
+        "policy_entropy": float(run.entropies.mean()) if run.entropies.size else 0.0,
+        "policy_entropy_final": float(run.entropies[-1]) if run.entropies.size else 0.0,
+        "spatial_entropy": M.spatial_entropy(final_pos, arena_size),
+        "voronoi_variance": M.voronoi_area_variance(final_pos, arena_size),
+        "lloyd_cost": M.lloyd_cost(final_pos, arena_size),
+        "coverage_ratio": M.coverage_ratio(final_pos, arena_size, sense_radius),
+        "min_distance": M.min_pairwise_distance(final_pos),
+        "overlaps": M.overlap_count(final_pos, min_d),
+        "min_distance_episode": float(min(M.min_pairwise_distance(p) for p in pos)),
+        "overlaps_episode": int(sum(M.overlap_count(p, min_d) for p in pos)),
+        "steps_to_90": M.steps_to_fraction(task, 0.9, up),
+        "clique_count_final": topologies[-1].count,
+        "clique_size_final": topologies[-1].mean_size,
+    }
+    if scenario == "multi_goal":
+        record["goal_balance"] = M.goal_balance(final_pos, final_tgt).tolist()
+    record["traces"] = {
+        "task": task.tolist(),
+        "clique_count": [t.count for t in topologies],
+        "clique_size": [t.mean_size for t in topologies],
+        "policy_entropy": run.entropies.tolist(),
+        "final_positions": final_pos.tolist(),
+        "final_targets": final_tgt.tolist(),
+    }
+    return record
+
+
+def _timing(run: Rollout, wall: float) -> dict[str, float]:
+    return {
+        "wall_s": wall,
+        "loop_s": float(run.act_seconds.sum() + run.env_seconds.sum()),
+        "controller_step_s": float(run.act_seconds.mean()) if run.act_seconds.size else 0.0,
+        "env_step_s": float(run.env_seconds.mean()) if run.env_seconds.size else 0.0,
+    }
+
+
+def _episode(env: Any, policy: Any, spec_fields: dict[str, Any], seed: int, steps: int, who: str) -> dict[str, Any]:
+    start = time.perf_counter()
+    run = rollout(env, policy, seed, steps, who)
+    base, cfg = env.unwrapped, env.unwrapped.config
+    record = dict(spec_fields)
+    record["arena_size"] = float(cfg.arena_size)
+    record.update(score(run, base.scenario_name, cfg.arena_size, cfg.sense_radius, cfg.k_max, cfg.body_radius))
+    record["timing"] = _timing(run, time.perf_counter() - start)
+    record.update(provenance())
+    return record
+
+
+def run_episode(spec: EpisodeSpec) -> dict[str, Any]:
+    """One episode as a pure function of its spec (the unit of work of every sweep).
+
+    Raises:
+        PolicyError: if the policy cannot be built or misbehaves.
+    """
+    env = spec.make_env()
+    try:
+        policy = build_policy(spec.policy, env, dict(spec.policy_options))
+        return _episode(env, policy, spec.key_fields(), spec.seed, spec.steps, spec.policy)
+    finally:
+        env.close()
+
+
+def evaluate(
+    policy: str | Callable[[Any], Any] | Any,
+    env: str | Any,
+    seeds: Sequence[int] = (0, 1, 2, 3, 4),
+    *,
+    n_agents: int = 10,
+    steps: int = 120,
+    noise_sigma: float = 0.0,
+    dropout_rate: float = 0.0,
+    name: str | None = None,
+    **policy_options: Any,
+) -> list[dict[str, Any]]:
+    """Score a policy on the given seeds; one record per episode (see the module docstring).
+
+    Args:
+        policy: A built-in name or ``"module:factory"``; a factory ``factory(env) -> policy``;
+            or a policy object (reused across seeds: its ``reset(seed)`` must forget the episode).
+        env: A scenario name / id (built with ``n_agents``, ``steps``, ``noise_sigma`` and
+            ``dropout_rate``), or a spin_envs env to use as it is.
+        seeds: Episode seeds.
+        n_agents: Swarm size when ``env`` is a name.
+        steps: Horizon when ``env`` is a name; for an env object its own ``max_cycles``.
+        noise_sigma: Observation noise when ``env`` is a name.
+        dropout_rate: Coordinate dropout when ``env`` is a name.
+        name: The ``policy`` field of the records (default: derived from ``policy``).
+        **policy_options: Config overrides for a built-in policy (``coupling="interference"``).
+    """
+    if isinstance(env, str):
+        env = EpisodeSpec(env, "-", n_agents, 0, steps, noise_sigma, dropout_rate).make_env()
+    base = env.unwrapped
+    horizon = int(base.max_cycles)
+    if isinstance(policy, str) or callable(policy) and not hasattr(policy, "act"):
+        who = name or (policy if isinstance(policy, str) else getattr(policy, "__qualname__", "factory"))
+        policy = build_policy(policy, env, policy_options)
+    else:
+        who = name or type(policy).__name__
+    coupling = policy_options.get("coupling", getattr(getattr(policy, "config", None), "coupling", None))
+    sigma, rate = _stress_of(env)
+    fields = {
+        "scenario": base.scenario_name,
+        "policy": who,
+        "n_agents": base.config.n_agents,
+        "steps": horizon,
+        "noise_sigma": sigma,
+        "dropout_rate": rate,
+        "coupling": coupling if isinstance(coupling, str) else None,
+        "variant": None,
+    }
+    return [_episode(env, policy, {**fields, "seed": int(s)}, int(s), horizon, who) for s in seeds]
+
+
+def _stress_of(env: Any) -> tuple[float, float]:
+    """``(noise_sigma, dropout_rate)`` of the stress wrappers around ``env``."""
+    from spin_envs.wrappers import CoordinateDropout, GaussianObservationNoise
+
+    sigma = rate = 0.0
+    layer = env
+    while layer is not None and layer is not getattr(layer, "unwrapped", None):
+        if isinstance(layer, GaussianObservationNoise):
+            sigma = float(layer.sigma)
+        elif isinstance(layer, CoordinateDropout):
+            rate = float(layer.rate)
+        layer = getattr(layer, "env", None)
+    return sigma, rate
+
+
+@functools.lru_cache(maxsize=1)
+def provenance() -> dict[str, str | None]:
+    """``version`` of spin-bench and the ``git_revision`` of its checkout (``None`` outside git).
+
+    The revision is the short commit hash, with ``+dirty`` when tracked files differ from it.
+    """
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        ver = version("spin-bench")
+    except PackageNotFoundError:
+        ver = spin_envs.__version__
+    root = Path(__file__).resolve().parent.parent
+
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=10, check=True).stdout
+
+    try:
+        rev: str | None = git("rev-parse", "--short=12", "HEAD").strip() or None
+        if rev and git("status", "--porcelain", "--untracked-files=no").strip():
+            rev += "+dirty"
+    except (OSError, subprocess.SubprocessError):
+        rev = None
+    return {"version": ver, "git_revision": rev}

@@ -1,0 +1,365 @@
+"""Summary tables of each study, in the paper's layout where the paper has one.
+
+Each builder returns ``(markdown_rows, csv_rows, columns)``: the Markdown rows carry
+``mean ± std`` strings for reading, the CSV rows the plain numbers (``_std`` columns
+alongside). ``±`` is the population standard deviation over seeds (SPEC §4). Rows from
+the paper (``leaderboard/data/paper_table{1,2}.csv``) follow the matching rows of this run,
+marked ``paper`` in the ``Source`` column; they are shown only for the paper's
+configuration (T = 120, no noise, no dropout; SPIN in ``product`` mode with the paper's mapper).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from leaderboard.factories import display_name
+from leaderboard.store import load_paper_table
+
+__all__ = [
+    "SCENARIO_LABELS",
+    "diagnostics_table",
+    "group_records",
+    "label",
+    "robustness_table",
+    "scaling_table",
+    "stress_table",
+    "table1",
+    "tensor_table",
+]
+
+Rows = list[dict[str, Any]]
+SCENARIO_LABELS = {"tracking": "Tracking", "coverage": "Dispersion", "multi_goal": "Multi-Goal"}
+_PAPER_METHODS = {"SPIN", "APF", "CBBA", "MAPPO"}
+
+
+def label(record: Mapping[str, Any]) -> str:
+    """The method label of a record (``SPIN``, ``SPIN (interference)``, ``APF``…)."""
+    return display_name(record["policy"], record.get("coupling"), record.get("variant"))
+
+
+def group_records(records: Iterable[Mapping[str, Any]], key: Callable[[Mapping[str, Any]], Any]) -> dict[Any, list]:
+    """Records grouped by ``key``, groups in order of first appearance."""
+    groups: dict[Any, list] = {}
+    for r in records:
+        groups.setdefault(key(r), []).append(r)
+    return groups
+
+
+def _stat(
+    group: Sequence[Mapping[str, Any]], name: str, where: Callable[[Any], Any] = lambda r: r
+) -> tuple[float, float]:
+    values = np.array([float(where(r)[name]) for r in group if where(r).get(name) is not None])
+    return (float(values.mean()), float(values.std(ddof=0))) if values.size else (float("nan"), float("nan"))
+
+
+def _pm(mean: float, std: float, digits: int = 3) -> str:
+    return f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+def _is_paper_config(r: Mapping[str, Any]) -> bool:
+    return (
+        r["steps"] == 120
+        and not r.get("noise_sigma")
+        and not r.get("dropout_rate")
+        and r.get("coupling") in (None, "product")
+        and r.get("variant") is None
+    )
+
+
+def _varying(records: Sequence[Mapping[str, Any]], fields: Sequence[str]) -> list[str]:
+    return [f for f in fields if len({r.get(f) for r in records}) > 1]
+
+
+def table1(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]:
+    """Table 1: per scenario and method, Init., Final, Δ ± σ, Policy Ent., Spatial Ent., Voronoi Var., Path Len.
+
+    ``Policy Ent.`` is the entropy at the last step (``policy_entropy_final``), as the paper's
+    (its released prototype reports the final step); the records also hold the mean over steps.
+    """
+    extra = _varying(records, ["n_agents", "steps", "noise_sigma", "dropout_rate"])
+    paper = {(p["scenario"], p["method"]): p for p in load_paper_table("table1")}
+    md: Rows = []
+    csv: Rows = []
+    order = {s: i for i, s in enumerate(SCENARIO_LABELS)}
+    groups = group_records(records, lambda r: (r["scenario"], label(r), *(r.get(f) for f in extra)))
+    for key in sorted(groups, key=lambda k: order.get(k[0], 99)):
+        g = groups[key]
+        scenario, method = key[0], key[1]
+        stats = {
+            m: _stat(g, m)
+            for m in (
+                "initial",
+                "final",
+                "improvement",
+                "policy_entropy_final",
+                "spatial_entropy",
+                "voronoi_variance",
+                "path_length",
+            )
+        }
+        base = {
+            "Scenario": SCENARIO_LABELS.get(scenario, scenario),
+            "Method": method,
+            "Source": "spin-bench",
+            **{f: g[0].get(f) for f in extra},
+            "Seeds": len(g),
+        }
+        md.append(
+            {
+                **base,
+                "Init.": stats["initial"][0],
+                "Final": stats["final"][0],
+                "Δ ± σ": _pm(*stats["improvement"]),
+                "Policy Ent.": stats["policy_entropy_final"][0],
+                "Spatial Ent.": stats["spatial_entropy"][0],
+                "Voronoi Var.": stats["voronoi_variance"][0],
+                "Path Len.": stats["path_length"][0],
+            }
+        )
+        csv.append(
+            {**base, **{f"{m}_mean": s[0] for m, s in stats.items()}, **{f"{m}_std": s[1] for m, s in stats.items()}}
+        )
+        ref = paper.get((scenario, method))
+        if (
+            ref is not None
+            and method in _PAPER_METHODS
+            and all(_is_paper_config(r) for r in g)
+            and g[0]["n_agents"] == 10
+        ):
+            pbase = {**base, "Source": "paper", "Seeds": 5}
+            md.append(
+                {
+                    **pbase,
+                    "Init.": ref["init"],
+                    "Final": ref["final"],
+                    "Δ ± σ": _pm(ref["delta_mean"], ref["delta_std"]),
+                    "Policy Ent.": ref["policy_entropy"],
+                    "Spatial Ent.": ref["spatial_entropy"],
+                    "Voronoi Var.": ref["voronoi_variance"],
+                    "Path Len.": ref["path_length"],
+                }
+            )
+            csv.append(
+                {
+                    **pbase,
+                    "initial_mean": ref["init"],
+                    "final_mean": ref["final"],
+                    "improvement_mean": ref["delta_mean"],
+                    "improvement_std": ref["delta_std"],
+                    "policy_entropy_final_mean": ref["policy_entropy"],
+                    "spatial_entropy_mean": ref["spatial_entropy"],
+                    "voronoi_variance_mean": ref["voronoi_variance"],
+                    "path_length_mean": ref["path_length"],
+                }
+            )
+    columns = [
+        "Scenario",
+        "Method",
+        "Source",
+        *extra,
+        "Seeds",
+        "Init.",
+        "Final",
+        "Δ ± σ",
+        "Policy Ent.",
+        "Spatial Ent.",
+        "Voronoi Var.",
+        "Path Len.",
+    ]
+    return md, csv, columns
+
+
+_STRESS_COLUMNS = {
+    "tracking": [("Track dist.", "final", True), ("Track P90", "p90", False), ("Track MAD", "mad", False)],
+    "coverage": [("Disp. ent.", "final", True)],
+    "multi_goal": [("Multi dist.", "final", True), ("Multi P90", "p90", False), ("Multi MAD", "mad", False)],
+}
+_PAPER2 = {
+    "Track dist.": "track_dist",
+    "Track P90": "track_p90",
+    "Track MAD": "track_mad",
+    "Disp. ent.": "cover_entropy",
+    "Multi dist.": "multi_dist",
+    "Multi P90": "multi_p90",
+    "Multi MAD": "multi_mad",
+}
+
+
+def stress_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]:
+    """Table 2: per N and method, the final task metric (± σ), and P90 and MAD of the distances."""
+    paper = {(int(p["n_agents"]), p["method"]): p for p in load_paper_table("table2")}
+    md: Rows = []
+    csv: Rows = []
+    groups = group_records(records, lambda r: (r["n_agents"], label(r)))
+    columns = ["N", "Method", "Source", "Seeds"]
+    present = [s for s in _STRESS_COLUMNS if any(r["scenario"] == s for r in records)]
+    for s in present:
+        columns += [c for c, _, _ in _STRESS_COLUMNS[s]]
+    for n, method in sorted(groups, key=lambda k: k[0]):
+        g = groups[(n, method)]
+        row_md: dict[str, Any] = {
+            "N": n,
+            "Method": method,
+            "Source": "spin-bench",
+            "Seeds": len({r["seed"] for r in g}),
+        }
+        row_csv = dict(row_md)
+        for s in present:
+            sub = [r for r in g if r["scenario"] == s]
+            for col, metric, with_std in _STRESS_COLUMNS[s]:
+                mean, std = _stat(sub, metric) if sub else (None, None)
+                row_md[col] = None if mean is None else (_pm(mean, std) if with_std else round(mean, 2))
+                row_csv[col] = mean
+                if with_std:
+                    row_csv[f"{col} std"] = std
+        md.append(row_md)
+        csv.append(row_csv)
+        ref = paper.get((n, method))
+        if ref is not None and all(_is_paper_config(r) for r in g):
+            p_md: dict[str, Any] = {"N": n, "Method": method, "Source": "paper", "Seeds": 3}
+            p_csv = dict(p_md)
+            for s in present:
+                for col, _, with_std in _STRESS_COLUMNS[s]:
+                    name = _PAPER2[col]
+                    mean = ref[f"{name}_mean"] if with_std else ref[name]
+                    p_md[col] = _pm(mean, ref[f"{name}_std"]) if with_std else mean
+                    p_csv[col] = mean
+                    if with_std:
+                        p_csv[f"{col} std"] = ref[f"{name}_std"]
+            md.append(p_md)
+            csv.append(p_csv)
+    return md, csv, columns
+
+
+def robustness_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]:
+    """Final task metric per scenario, method and stress level, with the degradation
+    relative to the method's own clean run and the shift in mean policy entropy."""
+    md: Rows = []
+    csv: Rows = []
+    groups = group_records(records, lambda r: (r["scenario"], label(r), r["noise_sigma"], r["dropout_rate"]))
+    clean = {
+        (k[0], k[1]): (_stat(g, "final")[0], _stat(g, "policy_entropy")[0])
+        for k, g in groups.items()
+        if k[2] == 0 and k[3] == 0
+    }
+    for key, g in groups.items():
+        scenario, method, sigma, rate = key
+        mean, std = _stat(g, "final")
+        ent = _stat(g, "policy_entropy")[0]
+        ref = clean.get((scenario, method))
+        degradation = (mean / ref[0] - 1.0) * 100.0 if ref and ref[0] else None
+        shift = ent - ref[1] if ref else None
+        base = {
+            "Scenario": SCENARIO_LABELS.get(scenario, scenario),
+            "Method": method,
+            "σ": sigma,
+            "r": rate,
+            "Seeds": len(g),
+        }
+        md.append(
+            {**base, "Final": _pm(mean, std), "Degradation %": degradation, "Policy Ent.": ent, "Ent. shift": shift}
+        )
+        csv.append(
+            {
+                **base,
+                "final_mean": mean,
+                "final_std": std,
+                "degradation_pct": degradation,
+                "policy_entropy_mean": ent,
+                "entropy_shift": shift,
+            }
+        )
+    return md, csv, ["Scenario", "Method", "σ", "r", "Seeds", "Final", "Degradation %", "Policy Ent.", "Ent. shift"]
+
+
+def scaling_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]:
+    """Controller-step and full-loop runtime, and the final task metric, per N, scenario and method."""
+    md: Rows = []
+    csv: Rows = []
+    groups = group_records(records, lambda r: (r["scenario"], label(r), r["n_agents"]))
+    for key in sorted(
+        groups, key=lambda k: (list(SCENARIO_LABELS).index(k[0]) if k[0] in SCENARIO_LABELS else 9, k[1], k[2])
+    ):
+        g = groups[key]
+        step = _stat(g, "controller_step_s", lambda r: r["timing"])
+        loop = _stat(g, "loop_s", lambda r: r["timing"])
+        final = _stat(g, "final")
+        base = {"Scenario": SCENARIO_LABELS.get(key[0], key[0]), "Method": key[1], "N": key[2], "Seeds": len(g)}
+        md.append({**base, "Controller ms/step": step[0] * 1e3, "Full loop s": loop[0], "Final": _pm(*final)})
+        csv.append(
+            {
+                **base,
+                "controller_step_s_mean": step[0],
+                "controller_step_s_std": step[1],
+                "loop_s_mean": loop[0],
+                "loop_s_std": loop[1],
+                "final_mean": final[0],
+                "final_std": final[1],
+            }
+        )
+    return md, csv, ["Scenario", "Method", "N", "Seeds", "Controller ms/step", "Full loop s", "Final"]
+
+
+def diagnostics_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]:
+    """Final task metric, final cliques, mean policy entropy and path length per scenario and method."""
+    md: Rows = []
+    csv: Rows = []
+    for (scenario, method), g in group_records(records, lambda r: (r["scenario"], label(r))).items():
+        stats = {
+            m: _stat(g, m)
+            for m in ("final", "clique_count_final", "clique_size_final", "policy_entropy", "path_length")
+        }
+        base = {"Scenario": SCENARIO_LABELS.get(scenario, scenario), "Method": method, "Seeds": len(g)}
+        md.append(
+            {
+                **base,
+                "Final": _pm(*stats["final"]),
+                "Cliques": stats["clique_count_final"][0],
+                "Clique size": stats["clique_size_final"][0],
+                "Policy Ent. (mean over T)": stats["policy_entropy"][0],
+                "Path Len.": stats["path_length"][0],
+            }
+        )
+        csv.append(
+            {**base, **{f"{m}_mean": s[0] for m, s in stats.items()}, **{f"{m}_std": s[1] for m, s in stats.items()}}
+        )
+    return (
+        md,
+        csv,
+        ["Scenario", "Method", "Seeds", "Final", "Cliques", "Clique size", "Policy Ent. (mean over T)", "Path Len."],
+    )
+
+
+def tensor_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]:
+    """MPS contraction vs explicit enumeration, per clique state and clique size."""
+    md: Rows = []
+    csv: Rows = []
+    for (kind, m), g in group_records(records, lambda r: (r["scenario"], r["n_agents"])).items():
+        mps, dense = _stat(g, "mps_s"), _stat(g, "dense_s")
+        err = max(float(r["max_abs_diff"]) for r in g)
+        bond = max(int(r["bond_dim"]) for r in g)
+        row = {"State": kind, "Clique size": m, "χ": bond, "Draws": len(g)}
+        md.append(
+            {
+                **row,
+                "MPS µs": mps[0] * 1e6,
+                "Enumeration µs": dense[0] * 1e6,
+                "Speed-up": dense[0] / mps[0],
+                "max |Δρ|": f"{err:.1e}",
+            }
+        )
+        csv.append(
+            {
+                **row,
+                "mps_s_mean": mps[0],
+                "mps_s_std": mps[1],
+                "dense_s_mean": dense[0],
+                "dense_s_std": dense[1],
+                "speedup": dense[0] / mps[0],
+                "max_abs_diff": err,
+            }
+        )
+    return md, csv, ["State", "Clique size", "χ", "Draws", "MPS µs", "Enumeration µs", "Speed-up", "max |Δρ|"]
