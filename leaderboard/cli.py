@@ -30,7 +30,13 @@ from leaderboard._io import atomic_write_text  # noqa: E402
 from leaderboard.factories import validate_policy_name  # noqa: E402
 from leaderboard.parallel import SweepResult, run_sweep  # noqa: E402
 from leaderboard.store import ResultStore, format_markdown_table, summarize, write_table  # noqa: E402
-from leaderboard.sweeps import COUPLINGS, DEFAULT_POLICIES, DEFAULTS, build_plan, validate_scenario  # noqa: E402
+from leaderboard.sweeps import (  # noqa: E402
+    COUPLINGS,
+    DEFAULT_POLICIES,
+    DEFAULTS,
+    build_plan,
+    validate_scenario,
+)
 from leaderboard.tensor_bench import STATES, run_tensor_bench  # noqa: E402
 
 SUBCOMMANDS = {
@@ -142,6 +148,11 @@ def _add_sweep_flags(p: argparse.ArgumentParser, study: str) -> None:
         choices=("paper", "trained"),
         default="paper",
         help="SPIN's frozen mapper: paper (the prototype's weights) or trained (default: paper)",
+    )
+    g.add_argument(
+        "--mappo-checkpoints",
+        metavar="DIR",
+        help="MAPPO checkpoints DIR/<scenario>.pt (from spin-mappo-train --export) instead of the shipped ones",
     )
 
 
@@ -264,6 +275,7 @@ def _config(args: argparse.Namespace) -> Any:
         dropout=tuple(args.dropout or d.dropout),
         couplings=tuple(args.coupling or d.couplings),
         mapper=args.mapper,
+        mappo_checkpoints=args.mappo_checkpoints,
     )
 
 

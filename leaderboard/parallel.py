@@ -108,6 +108,8 @@ def _run_local(specs: Sequence[EpisodeSpec], workers: int) -> Iterator[tuple[Epi
 
 
 def _run_ray(specs: Sequence[EpisodeSpec], workers: int, address: str | None) -> Iterator[tuple[EpisodeSpec, Outcome]]:
+    if not specs:  # nothing left to run: do not start (or join) a cluster
+        return
     try:
         import ray
     except ImportError as err:

@@ -23,6 +23,7 @@ import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from importlib import resources
+from pathlib import Path
 from typing import Any
 
 import spin_envs
@@ -51,6 +52,8 @@ class SweepConfig:
         dropout: Coordinate-dropout rates r.
         couplings: SPIN coupling modes (one SPIN row per mode).
         mapper: SPIN's mapper (``"paper"`` or ``"trained"``).
+        mappo_checkpoints: A folder of MAPPO checkpoints ``<scenario>.pt`` to use instead of
+            the shipped ones (the rows get the variant ``checkpoints=<folder>``).
     """
 
     scenarios: tuple[str, ...] = ALL_SCENARIOS
@@ -63,6 +66,7 @@ class SweepConfig:
     dropout: tuple[float, ...] = (0.0,)
     couplings: tuple[str, ...] = ("product",)
     mapper: str = "paper"
+    mappo_checkpoints: str | None = None
 
 
 DEFAULTS: dict[str, SweepConfig] = {
@@ -131,7 +135,7 @@ def _missing_mappo_checkpoint(scenario: str) -> str | None:
 def _probe(spec: EpisodeSpec, cache: dict[tuple[Any, ...], str | None]) -> str | None:
     """Why a default policy cannot run this cell (``None`` if it can), cached per configuration."""
     key = (spec.policy, spec.policy_options, spec.scenario, spec.n_agents)
-    if key not in cache and spec.policy == "mappo":
+    if key not in cache and spec.policy == "mappo" and not spec.policy_options:
         cache[key] = _missing_mappo_checkpoint(spec.scenario)
     if key not in cache:
         try:
@@ -185,6 +189,11 @@ def build_plan(study: str, cfg: SweepConfig) -> Plan:
                     row["variant"],
                     row["policy_options"],
                 )
+                if spec.policy == "mappo" and cfg.mappo_checkpoints:
+                    path = str(Path(cfg.mappo_checkpoints) / f"{scenario}.pt")
+                    spec = replace(
+                        spec, variant=f"checkpoints={cfg.mappo_checkpoints}", policy_options=(("checkpoint", path),)
+                    )
                 if not cfg.policies_explicit and not is_third_party(spec.policy):
                     reason = _probe(spec, cache)
                     if reason is not None:

@@ -32,7 +32,6 @@ __all__ = [
 
 Rows = list[dict[str, Any]]
 SCENARIO_LABELS = {"tracking": "Tracking", "coverage": "Dispersion", "multi_goal": "Multi-Goal"}
-_PAPER_METHODS = {"SPIN", "APF", "CBBA", "MAPPO"}
 
 
 def label(record: Mapping[str, Any]) -> str:
@@ -60,12 +59,15 @@ def _pm(mean: float, std: float, digits: int = 3) -> str:
 
 
 def _is_paper_config(r: Mapping[str, Any]) -> bool:
+    # A MAPPO row stays comparable with its own checkpoints; SPIN only with the paper's mapper.
+    variant = r.get("variant")
+    comparable = variant is None or (r["policy"] == "mappo" and variant.startswith("checkpoints="))
     return (
         r["steps"] == 120
         and not r.get("noise_sigma")
         and not r.get("dropout_rate")
         and r.get("coupling") in (None, "product")
-        and r.get("variant") is None
+        and comparable
     )
 
 
@@ -122,14 +124,9 @@ def table1(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]
         csv.append(
             {**base, **{f"{m}_mean": s[0] for m, s in stats.items()}, **{f"{m}_std": s[1] for m, s in stats.items()}}
         )
-        ref = paper.get((scenario, method))
-        if (
-            ref is not None
-            and method in _PAPER_METHODS
-            and all(_is_paper_config(r) for r in g)
-            and g[0]["n_agents"] == 10
-        ):
-            pbase = {**base, "Source": "paper", "Seeds": 5}
+        ref = paper.get((scenario, display_name(g[0]["policy"])))
+        if ref is not None and all(_is_paper_config(r) for r in g) and g[0]["n_agents"] == 10:
+            pbase = {**base, "Method": display_name(g[0]["policy"]), "Source": "paper", "Seeds": 5}
             md.append(
                 {
                     **pbase,
@@ -217,9 +214,9 @@ def stress_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list
                     row_csv[f"{col} std"] = std
         md.append(row_md)
         csv.append(row_csv)
-        ref = paper.get((n, method))
+        ref = paper.get((n, display_name(g[0]["policy"])))
         if ref is not None and all(_is_paper_config(r) for r in g):
-            p_md: dict[str, Any] = {"N": n, "Method": method, "Source": "paper", "Seeds": 3}
+            p_md: dict[str, Any] = {"N": n, "Method": display_name(g[0]["policy"]), "Source": "paper", "Seeds": 3}
             p_csv = dict(p_md)
             for s in present:
                 for col, _, with_std in _STRESS_COLUMNS[s]:

@@ -10,7 +10,14 @@ import pytest
 
 import spin_envs
 from leaderboard import metrics as M
-from leaderboard.evaluate import EpisodeSpec, PolicyError, evaluate, rollout, run_episode, score
+from leaderboard.evaluate import (
+    EpisodeSpec,
+    PolicyError,
+    evaluate,
+    rollout,
+    run_episode,
+    score,
+)
 from spin_policies.topology import build_topology
 
 STEPS = 25
