@@ -143,10 +143,10 @@ class TrackingConfig(WorldConfig):
 
 @dataclass(frozen=True)
 class CoverageConfig(WorldConfig):
-    """Coverage (the paper's "Dispersion"): 9 jittered anchors on a 3×3 grid.
+    """Coverage (the paper's "Dispersion"): 9 jittered anchors at the centres of a 3×3 grid.
 
     Attributes:
-        grid_low: Grid spans ``[grid_low, grid_high]²``.
+        grid_low: The 3×3 cells tile ``[grid_low, grid_high]²``; anchors start at the cell centres.
         grid_high: Upper end of the grid.
         jitter: Each anchor is jittered by ``U[−jitter, jitter]²``.
         lloyd_lattice: Lattice points per axis for the shaped reward's Lloyd cost.
@@ -160,10 +160,10 @@ class CoverageConfig(WorldConfig):
 
 @dataclass(frozen=True)
 class MultiGoalConfig(WorldConfig):
-    """MultiGoal: 3 goals in 3 of the 4 cells of a 2×2 grid, jittered.
+    """MultiGoal: 3 goals at the centres of 3 of the 4 cells of a 2×2 grid, jittered.
 
     Attributes:
-        grid_low: Grid spans ``[grid_low, grid_high]²``.
+        grid_low: The 2×2 cells tile ``[grid_low, grid_high]²``; goals start at the cell centres.
         grid_high: Upper end of the grid.
         jitter: Each goal is jittered by ``U[−jitter, jitter]²``.
         n_goals: Number of goals drawn from the 4 grid cells.

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from typing import Any
 
 import numpy as np
@@ -68,6 +69,7 @@ class SwarmEnv(ParallelEnv):
         self._needs_reset = True
         self._obs_array = np.zeros((cfg.n_agents, self.obs_dim), np.float32)
         self._renderer: Any = None
+        self._live: frozenset[str] = frozenset()
 
     # ----------------------------------------------------------------- spaces
     def _make_obs_space(self) -> spaces.Box:
@@ -160,6 +162,7 @@ class SwarmEnv(ParallelEnv):
         """
         obs = self.reset_arrays(seed=seed, options=options)
         self.agents = self.possible_agents[:]
+        self._live = frozenset(self.agents)
         return self._obs_dict(obs), {a: {} for a in self.agents}
 
     def reset_arrays(self, seed: int | None = None, options: dict[str, Any] | None = None) -> NDArray[np.float32]:
@@ -170,15 +173,21 @@ class SwarmEnv(ParallelEnv):
             options: Optional ``{"positions": (N, 2), "velocities": (N, 2), "targets": (M, 2)}``
                 to start from a given state (each optional; missing parts are sampled).
                 For Tracking, ``targets`` fixes the target at ``t = 0`` and the path keeps
-                its sampled amplitudes and phase.
+                its sampled amplitudes and phase. Unknown keys are ignored with a
+                ``UserWarning``.
         """
         if seed is not None:
             self._np_random, self._np_random_seed = seeding.np_random(seed)
         cfg, rng = self.config, self.np_random
         options = dict(options or {})
-        unknown = sorted(set(options) - {"positions", "velocities", "targets"})
+        unknown = sorted(map(str, set(options) - {"positions", "velocities", "targets"}))
         if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}: expected 'positions', 'velocities', 'targets'")
+            # Ignored rather than rejected: generic tools (PettingZoo's parallel_api_test)
+            # pass arbitrary option keys; a warning still catches a misspelling.
+            warnings.warn(
+                f"ignoring unknown reset option(s) {unknown}: expected 'positions', 'velocities', 'targets'",
+                UserWarning, stacklevel=2,
+            )
         self._positions = core.sample_start(rng, cfg)
         self._task = self.scenario.sample_task(rng, cfg)
         self._velocities = np.zeros((cfg.n_agents, 2))
@@ -225,6 +234,7 @@ class SwarmEnv(ParallelEnv):
         infos = {a: {} for a in agents}
         if truncated:
             self.agents = []
+            self._live = frozenset()
         return observations, rewards, terminations, truncations, infos
 
     def step_arrays(self, actions: NDArray[np.floating]) -> tuple[NDArray[np.float32], float, bool]:
@@ -240,10 +250,10 @@ class SwarmEnv(ParallelEnv):
             raise RuntimeError("step() called before reset() or after the episode was truncated; call reset() first")
         cfg = self.config
         a = self._validated(np.asarray(actions, dtype=np.float64))
-        self._positions, self._velocities = core.step_dynamics(self._positions, self._velocities, a, cfg)
+        self._positions, self._velocities, cache = core.step_dynamics_cached(self._positions, self._velocities, a, cfg)
         self._t += 1
         self._targets = self.scenario.targets_at(self._task, self._t, cfg)
-        self._obs_array = core.build_observations(self._positions, self._velocities, self._targets, cfg)
+        self._obs_array = core.build_observations(self._positions, self._velocities, self._targets, cfg, cache)
         reward = 0.0 if cfg.reward_mode == "zero" else float(self.scenario.reward(self._positions, self._targets, cfg))
         truncated = bool(self._t >= self._max_cycles)
         self._needs_reset = truncated
@@ -256,18 +266,27 @@ class SwarmEnv(ParallelEnv):
             raise ValueError(f"actions must be a dict keyed by agent, got {type(actions).__name__}")
         if self._needs_reset:
             raise RuntimeError("step() called before reset() or after the episode was truncated; call reset() first")
-        if actions.keys() != set(self.agents):
+        if len(actions) != len(self.agents) or actions.keys() != self._live:
             missing = sorted(set(self.agents) - actions.keys(), key=self._sort_key)
             extra = sorted(map(str, actions.keys() - set(self.agents)))
             raise ValueError(f"actions keys do not match the live agents: missing {missing[:10]}, unknown {extra[:10]}")
         try:
-            return np.stack([np.asarray(actions[a], dtype=np.float64) for a in self.agents])
+            # One conversion of the whole list is several times faster than stacking rows.
+            batch = np.array([actions[a] for a in self.agents], dtype=np.float64)
         except (ValueError, TypeError):
+            batch = None
+        if batch is None or batch.shape != (len(self.agents), 5):
             for a in self.agents:
                 shape = np.shape(actions[a])
                 if shape != (5,):
                     raise ValueError(f"action of {a} has shape {shape}: expected (5,)") from None
-            raise
+            for a in self.agents:
+                try:
+                    np.asarray(actions[a], dtype=np.float64)
+                except (ValueError, TypeError) as err:
+                    raise ValueError(f"action of {a} is not numeric ({err}): expected 5 numbers in [0, 1]") from None
+            batch = np.stack([np.asarray(actions[a], dtype=np.float64) for a in self.agents])
+        return batch
 
     def _sort_key(self, agent: str) -> int:
         return self._index.get(agent, -1)
@@ -276,19 +295,19 @@ class SwarmEnv(ParallelEnv):
         n = self.config.n_agents
         if a.shape != (n, 5):
             raise ValueError(f"actions have shape {a.shape}: expected ({n}, 5), one row [hold, left, right, down, up] per agent")
-        bad = ~np.isfinite(a).all(axis=1)
-        if bad.any():
+        # Whole-array checks first: row-wise reductions cost more and are only needed to name the agent.
+        if not np.isfinite(a).all():
+            bad = ~np.isfinite(a).all(axis=1)
             raise ValueError(f"action of agent_{int(np.argmax(bad))} contains NaN or inf: expected finite values in [0, 1]")
-        outside = ((a < 0.0) | (a > 1.0)).any(axis=1)
-        if outside.any():
+        if a.min() < 0.0 or a.max() > 1.0:
             if self.config.strict_actions:
-                i = int(np.argmax(outside))
+                i = int(np.argmax(((a < 0.0) | (a > 1.0)).any(axis=1)))
                 raise ValueError(f"action of agent_{i} is {a[i].tolist()}: expected values in [0, 1] (strict_actions=True)")
             a = np.clip(a, 0.0, 1.0)
         return a
 
     def _obs_dict(self, obs: NDArray[np.float32]) -> dict[str, NDArray[np.float32]]:
-        return dict(zip(self.possible_agents, obs))
+        return dict(zip(self.possible_agents, list(obs)))
 
     # ----------------------------------------------------------------- render
     def render(self) -> NDArray[np.uint8] | None:
@@ -298,7 +317,8 @@ class SwarmEnv(ParallelEnv):
         from spin_envs.render import Renderer
 
         if self._renderer is None:
-            self._renderer = Renderer(self.config.arena_size, self.config.body_radius, self.config.sense_radius)
+            cfg = self.config
+            self._renderer = Renderer(cfg.arena_size, cfg.body_radius, cfg.sense_radius, k_max=cfg.k_max)
         frame = self._renderer.frame(self._positions, self._targets, self.scenario.name)
         if self.render_mode == "human":
             self._renderer.show(frame, self.metadata["render_fps"])

@@ -21,7 +21,8 @@ def occupancy_entropy(positions: FloatArray, arena_size: float, bins: int = 10) 
 
 
 class Coverage(Scenario):
-    """9 anchors on a 3×3 grid spanning ``[14, 86]²``, each jittered by ``U[−6, 6]²``.
+    """9 anchors at the centres of the 3×3 cells tiling ``[14, 86]²`` (26, 50, 74 per axis),
+    in random order, each jittered by ``U[−6, 6]²``.
 
     The primary metric is the spatial entropy of SPEC §4. Shaped reward:
     ``−√H_t / (10·s)`` with ``H_t`` the Lloyd coverage cost (mean squared distance from
@@ -38,9 +39,12 @@ class Coverage(Scenario):
 
     def sample_task(self, rng: np.random.Generator, cfg: CoverageConfig) -> dict[str, Any]:
         s = cfg.scale
-        axis = np.linspace(cfg.grid_low, cfg.grid_high, 3) * s
-        grid = np.array([[x, y] for y in axis for x in axis])
-        return {"targets": grid + rng.uniform(-cfg.jitter * s, cfg.jitter * s, size=(9, 2))}
+        # Cell centres (26, 50, 74 for the default grid), in random order, as in the
+        # prototype's recorded traces.
+        axis = (cfg.grid_low + (np.arange(3) + 0.5) * (cfg.grid_high - cfg.grid_low) / 3) * s
+        cells = np.array([[x, y] for y in axis for x in axis])
+        order = rng.permutation(9)
+        return {"targets": cells[order] + rng.uniform(-cfg.jitter * s, cfg.jitter * s, size=(9, 2))}
 
     def task_metric(self, positions: FloatArray, targets: FloatArray, cfg: CoverageConfig) -> float:
         return occupancy_entropy(positions, cfg.arena_size)

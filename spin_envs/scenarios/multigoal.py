@@ -12,7 +12,8 @@ from spin_envs.scenarios.base import COMMON_DOC, FloatArray, Scenario, nearest_d
 
 
 class MultiGoal(Scenario):
-    """3 goals in 3 of the 4 cells of a 2×2 grid spanning ``[16, 84]²``, jittered by ``U[−5, 5]²``.
+    """3 goals at the centres of 3 of the 4 cells of a 2×2 grid tiling ``[16, 84]²`` (33 and 67
+    per axis), chosen at random and in random order, each jittered by ``U[−5, 5]²``.
 
     Shaped reward: ``−(D_t + 5·imbalance_t) / (10·s)``: ``D_t`` is the mean distance of
     the agents to their nearest goal, ``imbalance_t`` the mean absolute deviation of
@@ -28,9 +29,11 @@ class MultiGoal(Scenario):
 
     def sample_task(self, rng: np.random.Generator, cfg: MultiGoalConfig) -> dict[str, Any]:
         s = cfg.scale
-        axis = np.array([cfg.grid_low, cfg.grid_high]) * s
+        # Cell centres (33 and 67 for the default grid), chosen in random order, as in
+        # the prototype's recorded traces.
+        axis = (cfg.grid_low + (np.arange(2) + 0.5) * (cfg.grid_high - cfg.grid_low) / 2) * s
         cells = np.array([[x, y] for y in axis for x in axis])
-        chosen = np.sort(rng.choice(4, size=cfg.n_goals, replace=False))
+        chosen = rng.permutation(4)[: cfg.n_goals]
         jitter = rng.uniform(-cfg.jitter * s, cfg.jitter * s, size=(cfg.n_goals, 2))
         return {"targets": cells[chosen] + jitter}
 
