@@ -12,6 +12,7 @@ from dataclasses import dataclass, fields
 from typing import Any, Literal
 
 RewardMode = Literal["shaped", "zero"]
+ExclusionMode = Literal["sequential", "vectorized"]
 
 # Random sequential adsorption of disks jams near an area fraction of 0.547; starts are
 # drawn by rejection sampling, so we refuse configurations that come close to it.
@@ -43,6 +44,10 @@ class WorldConfig:
         push_velocity_factor: Velocity factor applied to both members of an
             overlapping pair each time they are pushed apart.
         exclusion_sweeps: Maximum number of body-exclusion sweeps per step.
+        exclusion: ``"sequential"``: pairs pushed one at a time in index order, exactly
+            as the paper's prototype (its recorded traces are reproduced step for step);
+            ``"vectorized"``: all overlapping pairs of a sweep pushed at once (Jacobi),
+            several times faster for very large swarms. Both keep the same invariants.
         start_margin: Start positions are uniform in ``[margin, L − margin]²``.
         reward_mode: ``"shaped"`` (dense team reward, see the scenario docs) or
             ``"zero"`` (the paper's all-zero rewards).
@@ -61,6 +66,7 @@ class WorldConfig:
     wall_bounce: float = -0.35
     push_velocity_factor: float = 0.6
     exclusion_sweeps: int = 3
+    exclusion: ExclusionMode = "sequential"
     start_margin: float = 2.0
     reward_mode: RewardMode = "shaped"
     strict_actions: bool = False
@@ -90,6 +96,7 @@ class WorldConfig:
             0 <= self.start_margin < self.arena_size / 2, "start_margin", self.start_margin,
             f"a number in [0, arena_size/2 = {self.arena_size / 2})",
         )
+        _require(self.exclusion in ("sequential", "vectorized"), "exclusion", self.exclusion, "'sequential' or 'vectorized'")
         _require(self.reward_mode in ("shaped", "zero"), "reward_mode", self.reward_mode, "'shaped' or 'zero'")
         side = self.arena_size - 2 * self.start_margin
         fraction = self.n_agents * math.pi * self.body_radius**2 / side**2

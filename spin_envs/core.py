@@ -14,6 +14,7 @@ from scipy.sparse import csr_matrix
 from scipy.spatial import cKDTree
 
 from spin_envs.config import WorldConfig
+from spin_envs.exclusion import resolve_overlaps_sequential
 
 FloatArray = NDArray[np.float64]
 
@@ -258,12 +259,15 @@ def step_dynamics_cached(
     x = positions + v
     bounce(x, v, cfg)
     cache = None
+    if cfg.exclusion == "sequential":
+        resolve_overlaps_sequential(x, v, cfg)
     if len(x) >= 2:
         # One neighbourhood query serves the exclusion sweeps and the observations;
         # the margin absorbs the exclusion pushes of a typical step.
         reach = max(cfg.sense_radius if cfg.k_max else 0.0, cfg.min_distance)
         cache = PairCache(x, reach + max(cfg.min_distance, 1.0))
-    resolve_overlaps(x, v, cfg, cache)
+    if cfg.exclusion == "vectorized":
+        resolve_overlaps(x, v, cfg, cache)
     return x, v, cache
 
 

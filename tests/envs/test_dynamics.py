@@ -1,8 +1,9 @@
 """The world step against a plain-loop reference, and its invariants from random states.
 
-The reference is written from SPEC §2 (steps 1–3) and from the docstring of
-``spin_envs.core.resolve_overlaps`` (step 4, Jacobi sweeps) as one Python loop per
-agent and per pair, with no NumPy in the arithmetic.
+The references are written from SPEC §2 (steps 1–3) and, for step 4, from the
+docstrings of ``spin_envs.core.resolve_overlaps`` (``exclusion="vectorized"``, Jacobi
+sweeps) and ``spin_envs.exclusion`` (``exclusion="sequential"``, the prototype's
+pair-by-pair double loop), as one Python loop per agent and per pair.
 """
 
 from __future__ import annotations
@@ -24,8 +25,9 @@ from spin_envs.config import WorldConfig
 #: densities up to 10× the paper's; measured worst 0.85 (docs/envs.md).
 STEP_TOLERANCE = 1.0
 #: The same from any non-overlapping state, a hexagonal pack converging at full speed
-#: included; measured worst 1.41.
-PACK_TOLERANCE = 1.5
+#: included; measured worst 1.37 (vectorized) and 2.55 (sequential: one pair at a time
+#: leaves more of a pile-up after 3 sweeps, as the prototype does).
+PACK_TOLERANCE = {"vectorized": 1.5, "sequential": 2.6}
 
 DENSITY = {"paper": lambda n: 100.0 * math.sqrt(n / 10), "crowded": lambda n: 100.0 * math.sqrt(n / 100)}
 
@@ -114,7 +116,7 @@ def min_pair_distance(x: np.ndarray) -> float:
 def test_step_matches_loop_reference(n: int) -> None:
     rng = np.random.default_rng(n)
     for side in (12.0, 25.0, 60.0):
-        cfg = WorldConfig(n_agents=1, arena_size=side)  # the step does not check n_agents
+        cfg = WorldConfig(n_agents=1, arena_size=side, exclusion="vectorized")  # the step does not check n_agents
         for _ in range(40):
             x, v, a = random_state(rng, n, side)
             got_x, got_v = core.step_dynamics(x, v, a, cfg)
@@ -127,7 +129,7 @@ def test_step_matches_reference_on_the_kd_tree_path() -> None:
     """Above ``DENSE_MAX`` agents neighbourhoods come from a KD-tree; same results."""
     rng = np.random.default_rng(7)
     n = core.DENSE_MAX + 40
-    cfg = WorldConfig(n_agents=n, arena_size=100.0 * math.sqrt(n / 100))
+    cfg = WorldConfig(n_agents=n, arena_size=100.0 * math.sqrt(n / 100), exclusion="vectorized")
     for _ in range(2):
         x, v, a = random_state(rng, n, cfg.arena_size)
         got_x, got_v = core.step_dynamics(x, v, a, cfg)
@@ -137,7 +139,7 @@ def test_step_matches_reference_on_the_kd_tree_path() -> None:
 
 
 def test_coincident_agents_separate_along_x() -> None:
-    cfg = WorldConfig()
+    cfg = WorldConfig(exclusion="vectorized")
     x = np.array([[50.0, 50.0], [50.0, 50.0], [10.0, 10.0]])
     got_x, got_v = core.step_dynamics(x, np.zeros((3, 2)), np.zeros((3, 5)), cfg)
     np.testing.assert_allclose(got_x[:2], [[48.0, 50.0], [52.0, 50.0]], atol=1e-12)
@@ -147,12 +149,47 @@ def test_coincident_agents_separate_along_x() -> None:
 def test_sweep_count_is_a_parameter() -> None:
     rng = np.random.default_rng(3)
     for sweeps in (0, 1, 5):
-        cfg = WorldConfig(exclusion_sweeps=sweeps)
+        cfg = WorldConfig(exclusion_sweeps=sweeps, exclusion="vectorized")
         x, v, a = random_state(rng, 12, 20.0)
         got = core.step_dynamics(x, v, a, cfg)
         ref = reference_step(x, v, a, cfg)
         np.testing.assert_allclose(got[0], ref[0], atol=1e-12)
         np.testing.assert_allclose(got[1], ref[1], atol=1e-12)
+
+
+def reference_step_sequential(positions, velocities, actions, cfg: WorldConfig):
+    """The prototype's step: steps 1–3, then pairs pushed one by one in index order."""
+    x, v = reference_step(positions, velocities, actions, WorldConfig(n_agents=1, arena_size=cfg.arena_size, exclusion_sweeps=0))
+    x, v = x.tolist(), v.tolist()
+    gap, side = cfg.min_distance, cfg.arena_size
+    for _ in range(cfg.exclusion_sweeps):
+        pushed = False
+        for i in range(len(x)):
+            for j in range(i + 1, len(x)):
+                dx, dy = x[i][0] - x[j][0], x[i][1] - x[j][1]
+                dist = math.hypot(dx, dy)
+                if 1e-9 < dist < gap - 1e-6:
+                    half = 0.5 * (gap - dist) / dist
+                    for k, sign in ((i, 1.0), (j, -1.0)):
+                        x[k] = [min(max(x[k][0] + sign * half * dx, 0.0), side), min(max(x[k][1] + sign * half * dy, 0.0), side)]
+                        v[k] = [v[k][0] * cfg.push_velocity_factor, v[k][1] * cfg.push_velocity_factor]
+                    pushed = True
+        if not pushed:
+            break
+    return np.array(x), np.array(v)
+
+
+@pytest.mark.parametrize(("n", "side", "sweeps"), [(2, 12.0, 3), (5, 15.0, 3), (12, 25.0, 3), (40, 40.0, 3), (40, 30.0, 8), (300, 160.0, 3)])
+def test_sequential_exclusion_matches_the_double_loop(n: int, side: float, sweeps: int) -> None:
+    """Crowded states push agents far within one sweep, so the wider-candidate redo runs too."""
+    rng = np.random.default_rng(n + sweeps)
+    cfg = WorldConfig(n_agents=1, arena_size=side, exclusion_sweeps=sweeps, exclusion="sequential")
+    for _ in range(15 if n < 300 else 2):
+        x, v, a = random_state(rng, n, side)
+        got_x, got_v = core.step_dynamics(x, v, a, cfg)
+        ref_x, ref_v = reference_step_sequential(x, v, a, cfg)
+        np.testing.assert_allclose(got_x, ref_x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got_v, ref_v, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize(("n", "side"), [(6, 30.0), (60, 80.0), (300, 180.0), (900, 145.0)])
@@ -210,12 +247,13 @@ def test_env_fast_path_matches_the_pure_functions() -> None:
     n=st.integers(2, 48),
     density=st.sampled_from(sorted(DENSITY)),
     env_id=st.sampled_from(sorted(spin_envs.REGISTRY)),
+    exclusion=st.sampled_from(["sequential", "vectorized"]),
     seed=st.integers(0, 2**32 - 1),
     data=st.data(),
 )
-def test_invariants_after_a_step_from_a_valid_state(n: int, density: str, env_id: str, seed: int, data) -> None:
+def test_invariants_after_a_step_from_a_valid_state(n: int, density: str, env_id: str, exclusion: str, seed: int, data) -> None:
     side = DENSITY[density](n)
-    env = spin_envs.make(env_id, n_agents=n, arena_size=side).unwrapped
+    env = spin_envs.make(env_id, n_agents=n, arena_size=side, exclusion=exclusion).unwrapped
     rng = np.random.default_rng(seed)
     x = core.sample_start(rng, env.config)
     speed, angle = rng.uniform(0, 2.6, n), rng.uniform(0, 2 * np.pi, n)
@@ -258,12 +296,13 @@ def hex_pack(rings: int) -> np.ndarray:
     return np.array([[4.0 * (q + r / 2), 4.0 * r * math.sqrt(3) / 2] for q, r in cells])
 
 
+@pytest.mark.parametrize("exclusion", sorted(PACK_TOLERANCE))
 @pytest.mark.parametrize("rings", [2, 3, 5])
-def test_penetration_bound_for_a_converging_hexagonal_pack(rings: int) -> None:
+def test_penetration_bound_for_a_converging_hexagonal_pack(rings: int, exclusion: str) -> None:
     """Touching agents (every neighbour exactly 4 apart) all rushing to the centre."""
     pack = hex_pack(rings)
     n = len(pack)
-    cfg = WorldConfig(n_agents=n, arena_size=400.0)
+    cfg = WorldConfig(n_agents=n, arena_size=400.0, exclusion=exclusion)
     inward = -pack / np.maximum(np.linalg.norm(pack, axis=1, keepdims=True), 1e-12)
     push = np.zeros((n, 5))
     push[:, 2], push[:, 1] = inward[:, 0].clip(0), (-inward[:, 0]).clip(0)
@@ -272,7 +311,7 @@ def test_penetration_bound_for_a_converging_hexagonal_pack(rings: int) -> None:
     for speed in np.linspace(0.5, 2.6, 8):
         x, _ = core.step_dynamics(pack + 200.0, speed * inward, push, cfg)
         worst = min(worst, min_pair_distance(x))
-    assert worst >= 4.0 - PACK_TOLERANCE
+    assert worst >= 4.0 - PACK_TOLERANCE[exclusion]
 
 
 @pytest.mark.parametrize("density", sorted(DENSITY))

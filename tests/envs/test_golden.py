@@ -3,7 +3,8 @@
 ``tests/data/golden_prototype_n10.npz`` holds, for every scenario × policy × trial, the
 state before each of 120 steps (and the final one), the targets at each step and the
 action taken (see the reference README). The prototype resolves overlaps pair by pair
-in index order; ``spin_envs`` sweeps all pairs at once (Jacobi), so the two agree to
+in index order, as ``exclusion="sequential"`` (the default) does: every recorded step is
+reproduced. ``exclusion="vectorized"`` sweeps all pairs at once (Jacobi), so it agrees to
 rounding on steps where nothing overlaps after the move and only loosely on the others.
 """
 
@@ -25,6 +26,9 @@ GOLDEN = Path(__file__).resolve().parents[1] / "data" / "golden_prototype_n10.np
 #: Measured over all 3240 recorded steps (docs/envs.md): overlap-free steps agree to 1.4e-14;
 #: on steps with an overlap the largest deviations are 0.64 (position) and 1.03 (velocity).
 EXACT = 1e-9
+#: The sequential exclusion reproduces every recorded step; measured worst 2.1e-6 (the
+#: recorded states carry that much rounding).
+SEQUENTIAL_EXACT = 1e-5
 LOOSE_POSITION, LOOSE_VELOCITY = 1.0, 1.5
 #: Penetration allowed after a step (tests/envs/test_dynamics.py::STEP_TOLERANCE).
 STEP_TOLERANCE = 1.0
@@ -48,8 +52,22 @@ def test_every_trace_is_present(golden: dict[str, np.ndarray]) -> None:
         assert golden[name + "_actions"].shape == (120, 10, 5)
 
 
-def test_step_dynamics_against_the_prototype(golden: dict[str, np.ndarray]) -> None:
-    cfg, no_exclusion = WorldConfig(), WorldConfig(exclusion_sweeps=0)
+def test_sequential_exclusion_reproduces_every_recorded_step(golden: dict[str, np.ndarray]) -> None:
+    cfg = WorldConfig()
+    assert cfg.exclusion == "sequential"
+    worst, steps = 0.0, 0
+    for name in trace_names(golden):
+        pos, vel, act = golden[name + "_positions"], golden[name + "_velocities"], golden[name + "_actions"]
+        for t in range(120):
+            x, v = core.step_dynamics(pos[t], vel[t], act[t], cfg)
+            worst = max(worst, float(np.abs(x - pos[t + 1]).max()), float(np.abs(v - vel[t + 1]).max()))
+            steps += 1
+    assert steps == 3240
+    assert worst < SEQUENTIAL_EXACT
+
+
+def test_vectorized_step_dynamics_against_the_prototype(golden: dict[str, np.ndarray]) -> None:
+    cfg, no_exclusion = WorldConfig(exclusion="vectorized"), WorldConfig(exclusion_sweeps=0)
     free = overlap = 0
     worst_free = worst_pos = worst_vel = 0.0
     for name in trace_names(golden):
