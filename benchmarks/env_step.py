@@ -97,8 +97,10 @@ def time_blocks(
     return best
 
 
-def time_spin(env_id: str, n: int, arena: float, repeats: int, budget_s: float, rng: np.random.Generator) -> Row:
-    env = spin_envs.make(env_id, n_agents=n, arena_size=arena).unwrapped
+def time_spin(
+    env_id: str, n: int, arena: float, repeats: int, budget_s: float, rng: np.random.Generator, exclusion: str = "sequential"
+) -> Row:
+    env = spin_envs.make(env_id, n_agents=n, arena_size=arena, exclusion=exclusion).unwrapped
     row = Row(n, "", arena)
     env.reset(seed=0)
     env.step_arrays(rng.random((n, 5)))  # warm-up: imports, first allocations
@@ -229,6 +231,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--mpe2-sizes", type=int, nargs="*", default=[10, 100])
     parser.add_argument("--repeats", type=int, default=5, help="timed blocks per configuration")
     parser.add_argument("--block-seconds", type=float, default=0.4, help="target length of one timed block")
+    parser.add_argument(
+        "--exclusion", default="sequential", choices=["sequential", "vectorized"],
+        help="body exclusion of the timed envs (default: %(default)s, the prototype's pair order)",
+    )
     parser.add_argument("--overlap", action="store_true", help="print the body-exclusion tolerance table instead")
     parser.add_argument("--trials", type=int, default=2000, help="--overlap: one-step trials at N = 10 (fewer for larger N)")
     parser.add_argument("--seeds", type=int, default=5, help="--overlap: episodes per policy")
@@ -250,7 +256,7 @@ def main(argv: list[str] | None = None) -> None:
     rows: list[Row] = []
     for n in args.sizes:
         for density, side in DENSITIES.items():
-            row = time_spin(args.scenario, n, side(n), args.repeats, args.block_seconds, rng)
+            row = time_spin(args.scenario, n, side(n), args.repeats, args.block_seconds, rng, args.exclusion)
             row.density = density
             rows.append(row)
     mpe2 = {n: time_mpe2(n, max(3, args.repeats // 2), 2 * args.block_seconds, rng) for n in args.mpe2_sizes}

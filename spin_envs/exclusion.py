@@ -32,44 +32,77 @@ FloatArray = NDArray[np.float64]
 PUSH_TOLERANCE = 1e-6
 
 
-def _candidates(positions: FloatArray, radius: float) -> list[list[int]]:
-    """Neighbour lists of every agent within ``radius`` (inclusive)."""
+def _candidate_pairs(positions: FloatArray, radius: float) -> tuple[NDArray[np.intp], NDArray[np.intp], FloatArray]:
+    """Pairs ``i < j`` within ``radius`` (inclusive) and their distances."""
     n = len(positions)
     if n <= 256:
         diff = positions[:, None, :] - positions[None, :, :]
-        close = np.einsum("ijk,ijk->ij", diff, diff) <= radius * radius
-        np.fill_diagonal(close, False)
-        i, j = np.nonzero(close)
-    else:
-        pairs = cKDTree(positions).query_pairs(radius, output_type="ndarray")
-        i = np.concatenate([pairs[:, 0], pairs[:, 1]])
-        j = np.concatenate([pairs[:, 1], pairs[:, 0]])
-    order = np.argsort(i, kind="stable")
-    i, j = i[order], j[order]
-    bounds = np.searchsorted(i, np.arange(n + 1))
-    j_list = j.tolist()
-    return [j_list[bounds[a] : bounds[a + 1]] for a in range(n)]
+        d2 = np.einsum("ijk,ijk->ij", diff, diff)
+        i, j = np.nonzero(np.triu(d2 <= radius * radius, k=1))
+        return i, j, np.sqrt(d2[i, j])
+    pairs = cKDTree(positions).query_pairs(radius, output_type="ndarray")
+    i, j = pairs[:, 0], pairs[:, 1]
+    diff = positions[i] - positions[j]
+    return i, j, np.sqrt(np.einsum("ij,ij->i", diff, diff))
+
+
+class _Neighbours:
+    """Symmetric candidate adjacency in CSR form; lists are built only for agents that move."""
+
+    def __init__(self, n: int, i: NDArray[np.intp], j: NDArray[np.intp]) -> None:
+        src, dst = np.concatenate([i, j]), np.concatenate([j, i])
+        order = np.argsort(src, kind="stable")
+        self.indptr = np.searchsorted(src[order], np.arange(n + 1))
+        self.indices = dst[order]
+        self._lists: dict[int, list[int]] = {}
+
+    def of(self, agent: int) -> list[int]:
+        got = self._lists.get(agent)
+        if got is None:
+            got = self.indices[self.indptr[agent] : self.indptr[agent + 1]].tolist()
+            self._lists[agent] = got
+        return got
+
+
+class _Lazy(dict):
+    """Rows of an ``(N, 2)`` array as Python lists, converted on first use (only touched agents)."""
+
+    def __init__(self, array: FloatArray) -> None:
+        super().__init__()
+        self.array = array
+
+    def __missing__(self, agent: int) -> list[float]:
+        row = self.array[agent].tolist()
+        self[agent] = row
+        return row
+
+    def write_back(self, out: FloatArray) -> None:
+        if self:
+            rows = np.fromiter(self.keys(), dtype=np.intp, count=len(self))
+            out[rows] = np.array(list(self.values()))
 
 
 def _sweep(
-    x: list[list[float]], v: list[list[float]], neighbours: list[list[int]], cfg: WorldConfig
-) -> tuple[bool, list[float]]:
-    """One sweep over the relevant pairs in index order, in place on Python lists.
+    x: _Lazy, v: _Lazy, start: list[int], neighbours: _Neighbours, cfg: WorldConfig
+) -> tuple[bool, dict[int, float]]:
+    """One sweep over the relevant pairs in index order, in place on lazily converted rows.
+
+    Args:
+        x: Positions, rows as ``[x, y]`` lists.
+        v: Velocities, rows as ``[vx, vy]`` lists.
+        start: Codes ``i·N + j`` of the pairs overlapping at the start of the sweep.
+        neighbours: Candidate adjacency.
+        cfg: World configuration.
 
     Returns:
-        ``(pushed, moved)``: whether any pair was pushed, and each agent's total
-        displacement in this sweep.
+        ``(pushed, moved)``: whether any pair was pushed, and the total displacement
+        in this sweep of every agent that moved.
     """
-    n = len(x)
+    n = len(x.array)
     gap, limit, factor = cfg.min_distance, cfg.min_distance - PUSH_TOLERANCE, cfg.push_velocity_factor
     side = cfg.arena_size
-    moved = [0.0] * n
-    heap: list[int] = []
-    for a in range(n):
-        xa = x[a]
-        for b in neighbours[a]:
-            if b > a and math.hypot(xa[0] - x[b][0], xa[1] - x[b][1]) < limit:
-                heap.append(a * n + b)
+    moved: dict[int, float] = {}
+    heap = list(start)
     heapq.heapify(heap)
     seen: set[int] = set()
     pushed = False
@@ -90,13 +123,12 @@ def _sweep(
             old0, old1 = p[0], p[1]
             p[0] = min(max(p[0] + sign * half * dx, 0.0), side)
             p[1] = min(max(p[1] + sign * half * dy, 0.0), side)
-            moved[agent] += math.hypot(p[0] - old0, p[1] - old1)
+            moved[agent] = moved.get(agent, 0.0) + math.hypot(p[0] - old0, p[1] - old1)
             v[agent][0] *= factor
             v[agent][1] *= factor
             # Later pairs of a pushed agent may now overlap: queue them in index order.
-            for c in neighbours[agent]:
-                lo, hi = (agent, c) if agent < c else (c, agent)
-                later = lo * n + hi
+            for c in neighbours.of(agent):
+                later = agent * n + c if agent < c else c * n + agent
                 if later > code and later not in seen:
                     heapq.heappush(heap, later)
         pushed = True
@@ -108,21 +140,24 @@ def resolve_overlaps_sequential(positions: FloatArray, velocities: FloatArray, c
     n = len(positions)
     if n < 2 or cfg.min_distance <= 0 or cfg.exclusion_sweeps == 0:
         return
-    x, v = positions.tolist(), velocities.tolist()
+    limit = cfg.min_distance - PUSH_TOLERANCE
     slack = cfg.min_distance
     for _ in range(cfg.exclusion_sweeps):
-        start_x, start_v = [p[:] for p in x], [q[:] for q in v]
         while True:
-            neighbours = _candidates(np.array(x), cfg.min_distance + slack)
-            pushed, moved = _sweep(x, v, neighbours, cfg)
-            # Two agents can close in by at most the sum of their displacements; the
+            i, j, d = _candidate_pairs(positions, cfg.min_distance + slack)
+            hit = (d < limit) & (d > 1e-9)
+            if not hit.any():
+                return  # nothing overlaps: this sweep, and every later one, pushes nothing
+            x, v = _Lazy(positions), _Lazy(velocities)
+            start = (i[hit].astype(np.int64) * n + j[hit]).tolist()
+            pushed, moved = _sweep(x, v, start, _Neighbours(n, i, j), cfg)
+            # Two agents close in by at most the sum of their displacements, so the
             # candidates were complete if no two agents moved more than the slack.
-            top = sorted(moved)[-2:]
+            top = sorted(moved.values())[-2:]
             if sum(top) <= slack:
                 break
-            x, v = [p[:] for p in start_x], [q[:] for q in start_v]
             slack = 2.0 * sum(top) + cfg.min_distance
+        x.write_back(positions)
+        v.write_back(velocities)
         if not pushed:
-            break
-    positions[:] = x
-    velocities[:] = v
+            return
