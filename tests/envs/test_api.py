@@ -65,7 +65,7 @@ def test_gymnasium_view_matches_parallel_env(env_id: str, stress: dict[str, floa
 @pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested using version")
 @pytest.mark.filterwarnings("ignore:The old environment creation API has been deprecated")
 def test_torchrl_wrapper(env_id: str, stress: dict[str, float]) -> None:
-    torch = pytest.importorskip("torch")
+    import torch
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
     from torchrl.envs.utils import check_env_specs
 
@@ -82,7 +82,8 @@ def test_torchrl_wrapper(env_id: str, stress: dict[str, float]) -> None:
 
 
 def test_supersuit_vector_env(env_id: str, stress: dict[str, float]) -> None:
-    ss = pytest.importorskip("supersuit")
+    import supersuit as ss
+
     vec = ss.pettingzoo_env_to_vec_env_v1(spin_envs.make(env_id, **stress))
     vec = ss.concat_vec_envs_v1(vec, num_vec_envs=2, num_cpus=0, base_class="gymnasium")
     obs, _ = vec.reset(seed=0)
