@@ -14,14 +14,20 @@ Keys (batch size ``(E,)``, agent dimension ``N`` under ``"agents"``)::
     "state"                    (E, state_dim)   float32, ``SwarmEnv.state()``
     "done" / "terminated" / "truncated"  (E, 1) bool; terminated is always False
 
-With ``agent_credit=True`` agent ``i`` receives a share of the team reward ``R``
-whose mean over agents is exactly ``R`` (:func:`credit_rewards`):
+With ``agent_credit=True`` agent ``i`` is credited for its own part of the team reward
+``R`` (:func:`credit_rewards`), so that its action is no longer drowned in the other
+agents' noise:
 
 * Tracking, MultiGoal: ``R + (D − d_i) / (10·s)``, ``d_i`` the agent's distance to its
-  nearest target and ``D`` their mean (the scenario's own ``D``);
-* Coverage: ``R · N·H_i / H``, ``H_i`` the agent's Voronoi-cell part of the Lloyd cost
-  ``H = Σ_i H_i`` on the reward's lattice (``∂H_i/∂x_i = ∂H/∂x_i``, so the share is
-  locally aligned with the team objective).
+  nearest target and ``D`` their mean (the scenario's own ``D``); the mean over agents
+  is exactly ``R`` (for Tracking this is ``−d_i / (10·s)``).
+* Coverage: the difference reward ``R − R_{−i} ≥ 0`` (Wolpert & Tumer), with
+  ``R_{−i} = −√H_{−i} / (10·s)`` the team reward with agent ``i`` removed (its lattice
+  points fall to their second-nearest agent): the agent is paid for the coverage that
+  only it provides. ``R_{−i}`` does not depend on agent ``i``, so the agent's own
+  gradient is that of the team reward, without the other agents' noise in ``R``.
+  (Splitting ``H`` into Voronoi cells ``H_i`` instead rewards shrinking one's own cell,
+  i.e. crowding, and made training worse; so did adding ``R`` to the difference.)
 
 Seeding: episode ``j`` (counted over all copies, in reset order) is reset with the
 seed ``episode_seed_base + j``; :meth:`set_seed` sets the base, and
@@ -46,14 +52,19 @@ from spin_envs.scenarios.base import nearest_distances
 
 
 def credit_rewards(env: SwarmEnv, team_reward: float) -> np.ndarray:
-    """Per-agent shares ``(N,)`` of the team reward of ``env``'s current true state (mean = ``team_reward``)."""
+    """Per-agent rewards ``(N,)`` for the current true state of ``env`` (see the module doc)."""
     cfg, pos = env.config, env.positions
     if env.scenario_name == "coverage":
+        if len(pos) < 2:
+            return np.full(len(pos), team_reward)
         axis = np.linspace(0.0, cfg.arena_size, cfg.lloyd_lattice)
         lattice = np.stack(np.meshgrid(axis, axis, indexing="ij"), axis=-1).reshape(-1, 2)
-        dist, owner = cKDTree(pos).query(lattice, k=1)
-        part = np.bincount(owner, weights=dist**2, minlength=len(pos))
-        return team_reward * len(pos) * part / max(part.sum(), 1e-12)
+        dist, owner = cKDTree(pos).query(lattice, k=2)
+        h = np.mean(dist[:, 0] ** 2)
+        # Without agent i, its lattice points fall to their second-nearest agent.
+        gain = np.bincount(owner[:, 0], weights=dist[:, 1] ** 2 - dist[:, 0] ** 2, minlength=len(pos))
+        h_without = h + gain / len(lattice)
+        return (np.sqrt(h_without) - np.sqrt(h)) / (10.0 * cfg.scale)  # R − R_{−i} >= 0
     d = nearest_distances(pos, env.targets)
     return team_reward + (d.mean() - d) / (10.0 * cfg.scale)
 

@@ -8,7 +8,8 @@ from typing import Any
 
 SCENARIOS = ("tracking", "coverage", "multi_goal")
 
-#: Evaluation seeds (the leaderboard's N = 10 seeds); training seeds are >= 10**6 and never meet them.
+#: The trainer's evaluation seeds. Training seeds are >= 10**6, so they never meet these nor the
+#: leaderboard's seeds (0 … 4).
 EVAL_SEEDS = (100, 101, 102, 103, 104)
 
 #: Training episode ``j`` is reset with ``(seed + 1) * TRAIN_SEED_STRIDE + j``.
@@ -81,10 +82,10 @@ class TrainConfig:
     """Factor on the env's shaped team reward before GAE (keeps values near unit scale)."""
 
     agent_credit: bool = True
-    """Give agent ``i`` its own share of the team reward (mean over agents = the team reward; see
-    ``batched_env.credit_rewards``: Tracking/MultiGoal ``R + (D − d_i)/10``, Coverage ``R·N·H_i/H``)
-    and let the critic value each agent (``state()`` plus the agent's own observation).
-    ``False``: the pure team reward and one team value for every agent."""
+    """Credit agent ``i`` for its own part of the team reward (``batched_env.credit_rewards``:
+    Tracking/MultiGoal ``R + (D − d_i)/10``, whose mean over agents is the team reward; Coverage the
+    difference reward ``R − R_{−i}``) and let the critic value each agent (``state()`` plus the
+    agent's own observation). ``False``: the pure team reward and one team value for every agent."""
 
     horizon_is_terminal: bool = True
     """Treat the fixed horizon as terminal in GAE: the critic sees ``t / T`` in ``state()``, so the
@@ -101,6 +102,10 @@ class TrainConfig:
 
     critic_depth: int = 2
     """Hidden layers of the critic."""
+
+    zero_init_mean: bool = False
+    """Start the actor's mean action at 0.5 on every component (zero acceleration) by zeroing the
+    weights of the ``loc`` outputs, instead of a random initial drift."""
 
     initial_scale: float = 0.6
     """Initial standard deviation of the actor's pre-tanh Normal (``biased_softplus`` bias)."""

@@ -115,6 +115,17 @@ def actor_net(env_info: dict[str, Any], cells: int, depth: int, initial_scale: f
     )
 
 
+def zero_loc_outputs(net: nn.Sequential) -> None:
+    """Zero the last layer's weights and biases for the 5 ``loc`` outputs: mean action 0.5, no drift."""
+    # MultiAgentMLP keeps its weights in a TensorDict ("params.<layer>.weight"); the output layer is last.
+    params = dict(net[1].named_parameters())
+    layer = max(int(name.split(".")[-2]) for name in params if name.endswith("weight"))
+    with torch.no_grad():
+        for kind in ("weight", "bias"):
+            key = next(name for name in params if name.endswith(f"{layer}.{kind}"))
+            params[key][:5].zero_()
+
+
 def make_actor(net: nn.Module) -> ProbabilisticActor:
     """Wrap the actor net as a TorchRL probabilistic actor (log-prob under ``("agents", "action_log_prob")``)."""
     module = TensorDictModule(net, in_keys=[OBS_KEY], out_keys=[("agents", "loc"), ("agents", "scale")])

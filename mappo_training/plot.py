@@ -17,9 +17,9 @@ import json
 from pathlib import Path
 
 METRIC_LABEL = {
-    "tracking": "final mean distance to target (lower is better)",
-    "coverage": "final spatial entropy (higher is better)",
-    "multi_goal": "final mean distance to nearest goal (lower is better)",
+    "tracking": "final mean distance to target ↓",
+    "coverage": "final spatial entropy ↑",
+    "multi_goal": "final mean distance to goal ↓",
 }
 
 
@@ -37,19 +37,24 @@ def plot_run(run_dir: str | Path, out_dir: str | Path) -> Path:
     import matplotlib.pyplot as plt
 
     run_dir, out_dir = Path(run_dir), Path(out_dir)
-    scenario = json.loads((run_dir / "summary.json").read_text())["scenario"]
+    summary = json.loads((run_dir / "summary.json").read_text())
+    scenario = summary["scenario"]
     train, ev = _read(run_dir / "train_log.csv"), _read(run_dir / "eval_log.csv")
+    for log in (train, ev):
+        log["frames"] = [f / 1000 for f in log["frames"]]
+    credit = summary["config"].get("agent_credit", False) and scenario == "coverage"
+    ret_label = "training return (difference reward)" if credit else "training episode return"
     panels = 3 if scenario == "coverage" else 2
     fig, axes = plt.subplots(1, panels, figsize=(4.2 * panels, 3.4), constrained_layout=True)
     axes[0].plot(train["frames"], train["episode_return"], lw=1)
-    axes[0].set(xlabel="team frames", ylabel="training episode return", title=f"{scenario}: return")
+    axes[0].set(xlabel="team frames (thousands)", ylabel=ret_label, title=f"{scenario}: return")
     axes[1].errorbar(ev["frames"], ev["final_mean"], yerr=ev["final_std"], lw=1, capsize=2)
     axes[1].axhline(ev["initial_mean"][0], ls="--", c="grey", lw=1, label="initial state")
-    axes[1].set(xlabel="team frames", ylabel=METRIC_LABEL[scenario], title="deterministic eval, seeds 100–104")
+    axes[1].set(xlabel="team frames (thousands)", ylabel=METRIC_LABEL[scenario], title="eval (deterministic, seeds 100–104)")
     if scenario == "coverage":
         axes[2].errorbar(ev["frames"], ev["lloyd_final_mean"], yerr=ev["lloyd_final_std"], lw=1, capsize=2)
         axes[2].axhline(ev["lloyd_initial_mean"][0], ls="--", c="grey", lw=1, label="initial state")
-        axes[2].set(xlabel="team frames", ylabel="final Lloyd coverage cost H (lower is better)", title="Lloyd cost")
+        axes[2].set(xlabel="team frames (thousands)", ylabel="final Lloyd cost H ↓", title="Lloyd coverage cost")
         axes[2].legend()
     axes[1].legend()
     out_dir.mkdir(parents=True, exist_ok=True)

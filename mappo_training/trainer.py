@@ -32,7 +32,7 @@ from mappo_training.checkpoint import CheckpointError, check_compatible, load_ch
 from mappo_training.config import TrainConfig
 from mappo_training.evaluate import evaluate_net
 from mappo_training.networks import (
-    ACTION_KEY, LOG_PROB_KEY, VALUE_KEY, actor_net, env_info_of, make_actor, make_critic,
+    ACTION_KEY, LOG_PROB_KEY, VALUE_KEY, actor_net, env_info_of, make_actor, make_critic, zero_loc_outputs,
 )
 
 CHECKPOINT_NAME = "checkpoint.pt"
@@ -61,6 +61,8 @@ class Trainer:
                                    agent_credit=cfg.agent_credit, n_agents=cfg.n_agents, max_cycles=cfg.max_cycles)
         self.env_info = env_info_of(self.env.copies[0])
         self.actor_net = actor_net(self.env_info, cfg.actor_cells, cfg.actor_depth, cfg.initial_scale)
+        if cfg.zero_init_mean:
+            zero_loc_outputs(self.actor_net)
         self.actor = make_actor(self.actor_net)
         self.critic = make_critic(self.env_info, cfg.critic_cells, cfg.critic_depth, per_agent=cfg.agent_credit)
         self.loss = ClipPPOLoss(

@@ -63,7 +63,7 @@ def test_rejects_bad_n_envs():
         BatchedSwarmEnv("tracking", n_envs=0)
 
 
-@pytest.mark.parametrize("scenario", ["tracking", "coverage", "multi_goal"])
+@pytest.mark.parametrize("scenario", ["tracking", "multi_goal"])
 def test_agent_credit_keeps_the_team_reward_on_average(scenario):
     team = BatchedSwarmEnv(scenario, n_envs=2, seed=11)
     credit = BatchedSwarmEnv(scenario, n_envs=2, seed=11, agent_credit=True)
@@ -79,20 +79,23 @@ def test_agent_credit_keeps_the_team_reward_on_average(scenario):
         assert not torch.allclose(r_agent, r_team)
 
 
-def test_coverage_credit_is_the_voronoi_share_of_the_lloyd_cost():
+def test_coverage_credit_is_the_difference_reward():
     env = spin_envs.make("coverage")
     env.reset_arrays(seed=3)
     _, team_reward, _ = env.step_arrays(np.full((10, 5), 0.5))
-    share = credit_rewards(env, team_reward)
+    credit = credit_rewards(env, team_reward)
     axis = np.linspace(0, 100, env.config.lloyd_lattice)
+    lattice = np.array([[x, y] for x in axis for y in axis])
     pos = env.positions
-    cost = np.zeros(10)
-    for x in axis:  # naive reference: each lattice point charges its nearest agent
-        for y in axis:
-            d2 = ((pos - [x, y]) ** 2).sum(1)
-            cost[d2.argmin()] += d2.min()
-    np.testing.assert_allclose(share, team_reward * 10 * cost / cost.sum(), rtol=1e-9)
-    assert np.sqrt(cost.sum() / len(axis) ** 2) / 10 == pytest.approx(-team_reward, rel=1e-9)
+
+    def reward(points):  # naive reference: −√(mean squared distance to the nearest agent) / 10
+        d2 = ((lattice[:, None, :] - points[None, :, :]) ** 2).sum(-1).min(1)
+        return -np.sqrt(d2.mean()) / 10
+
+    assert reward(pos) == pytest.approx(team_reward, rel=1e-9)
+    expected = [team_reward - reward(np.delete(pos, i, axis=0)) for i in range(10)]
+    np.testing.assert_allclose(credit, expected, rtol=1e-9)
+    assert (credit >= 0).all()
 
 
 def test_agent_credit_needs_shaped_rewards():

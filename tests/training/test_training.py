@@ -121,3 +121,12 @@ def test_team_reward_run_with_one_team_value(tmp_path):
     assert payload["config"]["agent_credit"] is False and np.isfinite(summary["eval"]["final_mean"])
     row = _rows(tmp_path / "train_log.csv")[0]
     assert np.isfinite(float(row["loss_critic"]))
+
+
+def test_zero_init_mean_starts_at_zero_acceleration(tmp_path):
+    from mappo_training.networks import deterministic_action
+    from mappo_training.trainer import Trainer
+
+    trainer = Trainer(tiny_config("coverage", zero_init_mean=True), tmp_path)
+    obs = torch.randn(4, 10, trainer.env_info["obs_dim"]) * 30
+    torch.testing.assert_close(deterministic_action(trainer.actor_net, obs), torch.full((4, 10, 5), 0.5))
