@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import sys
 import types
 from pathlib import Path
@@ -126,12 +125,13 @@ def test_ray_backend_with_a_fake_ray_module(tmp_path: Path, monkeypatch: pytest.
     assert _comparable(via_ray.records) == _comparable(_sweep(tmp_path / "local").records)
 
 
+def test_ray_backend_without_ray_names_the_extra(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if the ray extra were not installed
+    with pytest.raises(RuntimeError, match=r"pip install 'spin-bench\[ray\]'"):
+        _sweep(tmp_path, SPECS[:1], backend="ray")
+
+
 def test_ray_backend_on_a_local_one_cpu_cluster(tmp_path: Path) -> None:
-    if importlib.util.find_spec("ray") is None:
-        # Without the ray extra the fake module above covers the code path; here the user is told what to install.
-        with pytest.raises(RuntimeError, match=r"pip install 'spin-bench\[ray\]'"):
-            _sweep(tmp_path, SPECS[:1], backend="ray")
-        return
     specs = SPECS[:4]
     via_ray = _sweep(tmp_path / "ray", specs, backend="ray", workers=1)
     assert _comparable(via_ray.records) == _comparable(_sweep(tmp_path / "local", specs).records)
