@@ -69,6 +69,14 @@ def _mean_std(values: Sequence[float]) -> tuple[float, float]:
     arr = np.asarray(values, dtype=float)
     return float(arr.mean()), float(arr.std(ddof=0))
 
+def _final_by_n(ax: Any, records: list[dict], colour: Any, method: str) -> None:
+    """One method's final task metric against N: mean ± σ over seeds, as error bars."""
+    by_n = group_records(records, lambda r: r["n_agents"])
+    ns = sorted(by_n)
+    stats = [_mean_std([r["final"] for r in by_n[n]]) for n in ns]
+    ax.errorbar(ns, [m for m, _ in stats], yerr=[sd for _, sd in stats], marker="o", capsize=3, color=colour, label=method)
+
+
 
 def _save(fig: plt.Figure, path: str | Path, bottom: float = 0.0) -> Path:
     # Leave room for the suptitle at the top and the shared legend (``bottom``) below.
@@ -149,18 +157,7 @@ def stress_figure(records: Records, path: str | Path) -> Path:
     fig, axes = plt.subplots(1, len(scenarios), figsize=(4.6 * len(scenarios), 3.8), squeeze=False)
     for ax, scenario in zip(axes[0], scenarios):
         for method, g in group_records([r for r in records if r["scenario"] == scenario], label).items():
-            by_n = group_records(g, lambda r: r["n_agents"])
-            ns = sorted(by_n)
-            stats = [_mean_std([r["final"] for r in by_n[n]]) for n in ns]
-            ax.errorbar(
-                ns,
-                [s[0] for s in stats],
-                yerr=[s[1] for s in stats],
-                marker="o",
-                capsize=3,
-                color=colours[method],
-                label=method,
-            )
+            _final_by_n(ax, g, colours[method], method)
             ref = sorted(
                 (p["n_agents"], p[column[scenario]]) for p in paper if p["method"] == method and scenario in column
             )
@@ -266,18 +263,7 @@ def scaling_figure(records: Records, path: str | Path) -> Path:
     axes[0, 0].set_title("runtime (mean over scenarios and seeds)")
     for ax, scenario in zip(axes[1], scenarios):
         for method, g in group_records([r for r in records if r["scenario"] == scenario], label).items():
-            by_n = group_records(g, lambda r: r["n_agents"])
-            ns = sorted(by_n)
-            stats = [_mean_std([r["final"] for r in by_n[n]]) for n in ns]
-            ax.errorbar(
-                ns,
-                [s[0] for s in stats],
-                yerr=[s[1] for s in stats],
-                marker="o",
-                capsize=3,
-                color=colours[method],
-                label=method,
-            )
+            _final_by_n(ax, g, colours[method], method)
         ax.set_title(SCENARIO_LABELS.get(scenario, scenario))
         ax.set_xlabel("N agents")
         ax.set_ylabel(f"final {_METRIC.get(scenario, 'task metric')}")
