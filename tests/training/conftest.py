@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import pytest
+import torch
 
-torch = pytest.importorskip("torch")
-pytest.importorskip("torchrl")
-
-from mappo_training.config import TrainConfig  # noqa: E402
+from mappo_training.config import TrainConfig
 
 torch.set_num_threads(1)
 

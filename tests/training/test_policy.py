@@ -72,10 +72,7 @@ def test_wrong_observations_raise(policy_file):
 
 @pytest.mark.parametrize("scenario", ["tracking", "coverage", "multi_goal"])
 def test_shipped_checkpoints_load_through_the_factory(scenario):
-    try:
-        shipped_checkpoint(scenario)
-    except CheckpointError:
-        pytest.skip(f"no shipped checkpoint for {scenario} yet")
+    shipped_checkpoint(scenario)  # raises CheckpointError if the package lacks it
     env = spin_envs.make(scenario)
     policy = spin_policies.make("mappo", env)
     obs, _ = env.reset(seed=100)
