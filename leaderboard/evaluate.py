@@ -17,6 +17,7 @@ Per-episode record (one JSON object in ``results.jsonl``):
   of the per-step mean over agents), ``policy_entropy_final`` (last step only: the
   prototype's and the paper's "Policy Ent."), ``spatial_entropy``, ``voronoi_variance``,
   ``lloyd_cost``, ``coverage_ratio``, ``min_distance`` and ``overlaps`` (final state),
+  ``lloyd_cost_initial`` (the start's Lloyd cost, for Coverage's "better than the start"),
   ``min_distance_episode`` (over all T + 1 states), ``overlaps_episode`` (overlapping pairs
   summed over the T + 1 states), ``steps_to_90``, ``clique_count_final``,
   ``clique_size_final`` and, for MultiGoal, ``goal_balance`` (agents per goal);
@@ -248,6 +249,7 @@ def score(
         "spatial_entropy": M.spatial_entropy(final_pos, arena_size),
         "voronoi_variance": M.voronoi_area_variance(final_pos, arena_size),
         "lloyd_cost": M.lloyd_cost(final_pos, arena_size),
+        "lloyd_cost_initial": M.lloyd_cost(pos[0], arena_size),
         "coverage_ratio": M.coverage_ratio(final_pos, arena_size, sense_radius),
         "min_distance": M.min_pairwise_distance(final_pos),
         "overlaps": M.overlap_count(final_pos, min_d),

@@ -58,6 +58,7 @@ def test_record_has_every_metric_and_trace() -> None:
         "spatial_entropy",
         "voronoi_variance",
         "lloyd_cost",
+        "lloyd_cost_initial",
         "coverage_ratio",
         "min_distance",
         "overlaps",
@@ -72,6 +73,8 @@ def test_record_has_every_metric_and_trace() -> None:
     assert len(traces["task"]) == len(traces["clique_count"]) == len(traces["clique_size"]) == STEPS + 1
     assert len(traces["policy_entropy"]) == STEPS
     assert sum(record["goal_balance"]) == 10
+    # APF gathers the swarm on three goals, which covers the arena worse than a uniform start.
+    assert record["lloyd_cost_initial"] < record["lloyd_cost"]
     assert set(record["timing"]) == {"wall_s", "loop_s", "controller_step_s", "env_step_s"}
     assert record["version"]
 
