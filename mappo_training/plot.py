@@ -29,6 +29,13 @@ def _read(path: Path) -> dict[str, list[float]]:
     return {k: [float(r[k]) for r in rows] for k in (rows[0] if rows else {})}
 
 
+def _seed_label(summary: dict) -> str:
+    seeds = sorted(summary["config"].get("eval_seeds") or (100, 101, 102, 103, 104))
+    if seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"seeds {seeds[0]}–{seeds[-1]}"
+    return "seeds " + ", ".join(map(str, seeds))
+
+
 def plot_run(run_dir: str | Path, out_dir: str | Path) -> Path:
     """Write ``mappo_<scenario>.png`` for one run folder; returns its path."""
     import matplotlib
@@ -50,7 +57,7 @@ def plot_run(run_dir: str | Path, out_dir: str | Path) -> Path:
     axes[0].set(xlabel="team frames (thousands)", ylabel=ret_label, title=f"{scenario}: return")
     axes[1].errorbar(ev["frames"], ev["final_mean"], yerr=ev["final_std"], lw=1, capsize=2)
     axes[1].axhline(ev["initial_mean"][0], ls="--", c="grey", lw=1, label="initial state")
-    axes[1].set(xlabel="team frames (thousands)", ylabel=METRIC_LABEL[scenario], title="eval (deterministic, seeds 100–104)")
+    axes[1].set(xlabel="team frames (thousands)", ylabel=METRIC_LABEL[scenario], title=f"eval (deterministic, {_seed_label(summary)})")
     if scenario == "coverage":
         axes[2].errorbar(ev["frames"], ev["lloyd_final_mean"], yerr=ev["lloyd_final_std"], lw=1, capsize=2)
         axes[2].axhline(ev["lloyd_initial_mean"][0], ls="--", c="grey", lw=1, label="initial state")
