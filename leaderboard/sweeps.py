@@ -122,8 +122,14 @@ def _policy_rows(name: str, couplings: Sequence[str], mapper: str) -> list[dict[
     ]
 
 
-def _missing_mappo_checkpoint(scenario: str) -> str | None:
-    """Why no shipped MAPPO checkpoint can exist for ``scenario``, without importing torch (seconds)."""
+#: The swarm size the shipped MAPPO checkpoints were trained at (docs/mappo.md).
+SHIPPED_MAPPO_N = 10
+
+
+def _missing_mappo_checkpoint(scenario: str, n_agents: int) -> str | None:
+    """Why no shipped MAPPO checkpoint can serve this cell, without importing torch (seconds)."""
+    if n_agents != SHIPPED_MAPPO_N:
+        return f"the shipped checkpoints are trained at N = {SHIPPED_MAPPO_N} (name mappo in --policies to try anyway)"
     if importlib.util.find_spec("mappo_training") is None:
         return "mappo_training is not installed"
     path = resources.files("mappo_training") / "checkpoints" / f"{scenario}.pt"
@@ -136,7 +142,7 @@ def _probe(spec: EpisodeSpec, cache: dict[tuple[Any, ...], str | None]) -> str |
     """Why a default policy cannot run this cell (``None`` if it can), cached per configuration."""
     key = (spec.policy, spec.policy_options, spec.scenario, spec.n_agents)
     if key not in cache and spec.policy == "mappo" and not spec.policy_options:
-        cache[key] = _missing_mappo_checkpoint(spec.scenario)
+        cache[key] = _missing_mappo_checkpoint(spec.scenario, spec.n_agents)
     if key not in cache:
         try:
             env = replace(spec, noise_sigma=0.0, dropout_rate=0.0).make_env()
