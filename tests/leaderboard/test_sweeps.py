@@ -84,3 +84,11 @@ def test_bad_names_are_errors_that_list_the_valid_ones() -> None:
         build_plan("run", SweepConfig(couplings=("entangled",)))
     with pytest.raises(ValueError, match="unknown study"):
         build_plan("tables", SweepConfig())
+
+
+def test_shipped_mappo_is_left_out_at_other_swarm_sizes() -> None:
+    plan = build_plan("stress", DEFAULTS["stress"])
+    assert {s.policy for s in plan.specs} == {"spin", "apf", "cbba", "lloyd"}
+    assert any("mappo" in note and "N = 10" in note for note in plan.notes)
+    at_ten = build_plan("run", DEFAULTS["run"])
+    assert any(s.policy == "mappo" for s in at_ten.specs)
