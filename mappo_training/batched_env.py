@@ -51,7 +51,7 @@ from scipy.spatial import cKDTree
 from spin_envs.scenarios.base import nearest_distances
 
 
-def credit_rewards(env: SwarmEnv, team_reward: float) -> np.ndarray:
+def credit_rewards(env: SwarmEnv, team_reward: float, coverage_credit: str = "difference") -> np.ndarray:
     """Per-agent rewards ``(N,)`` for the current true state of ``env`` (see the module doc)."""
     cfg, pos = env.config, env.positions
     if env.scenario_name == "coverage":
@@ -59,6 +59,13 @@ def credit_rewards(env: SwarmEnv, team_reward: float) -> np.ndarray:
             return np.full(len(pos), team_reward)
         axis = np.linspace(0.0, cfg.arena_size, cfg.lloyd_lattice)
         lattice = np.stack(np.meshgrid(axis, axis, indexing="ij"), axis=-1).reshape(-1, 2)
+        if coverage_credit == "centroid":
+            # Lloyd's descent direction: each agent is paid for being near its cell's centroid.
+            _, owner = cKDTree(pos).query(lattice, k=1)
+            mass = np.bincount(owner, minlength=len(pos))
+            centroid = np.stack([np.bincount(owner, lattice[:, a], len(pos)) for a in range(2)], 1)
+            centroid = np.where(mass[:, None] > 0, centroid / np.maximum(mass, 1)[:, None], pos)
+            return team_reward - np.linalg.norm(pos - centroid, axis=1) / (10.0 * cfg.scale)
         dist, owner = cKDTree(pos).query(lattice, k=2)
         h = np.mean(dist[:, 0] ** 2)
         # Without agent i, its lattice points fall to their second-nearest agent.
@@ -80,7 +87,7 @@ class BatchedSwarmEnv(EnvBase):
     """
 
     def __init__(self, scenario: str, n_envs: int = 1, seed: int | None = None, agent_credit: bool = False,
-                 **overrides: Any) -> None:
+                 coverage_credit: str = "difference", **overrides: Any) -> None:
         if not isinstance(n_envs, int) or n_envs < 1:
             raise ValueError(f"n_envs={n_envs!r} is invalid: expected an integer >= 1")
         super().__init__(batch_size=torch.Size([n_envs]), device="cpu")
@@ -96,6 +103,9 @@ class BatchedSwarmEnv(EnvBase):
         if agent_credit and base.config.reward_mode != "shaped":
             raise ValueError("agent_credit=True needs reward_mode='shaped' (the shares split the shaped team reward)")
         self.agent_credit = agent_credit
+        if coverage_credit not in ("difference", "centroid"):
+            raise ValueError(f"coverage_credit={coverage_credit!r} is invalid: expected 'difference' or 'centroid'")
+        self.coverage_credit = coverage_credit
         self._last_obs = np.zeros((n_envs, self.n_agents, self.obs_dim), np.float32)
         self._make_specs(base)
 
@@ -175,7 +185,7 @@ class BatchedSwarmEnv(EnvBase):
         truncated = np.empty(self.n_envs, bool)
         for k, env in enumerate(self.copies):
             obs[k], team_reward, truncated[k] = env.step_arrays(actions[k])
-            reward[k] = credit_rewards(env, team_reward) if self.agent_credit else team_reward
+            reward[k] = credit_rewards(env, team_reward, self.coverage_credit) if self.agent_credit else team_reward
             state[k] = env.state()
         self._last_obs = obs
         trunc = torch.from_numpy(truncated).unsqueeze(-1)

@@ -87,6 +87,11 @@ class TrainConfig:
     difference reward ``R − R_{−i}``) and let the critic value each agent (``state()`` plus the
     agent's own observation). ``False``: the pure team reward and one team value for every agent."""
 
+    coverage_credit: str = "difference"
+    """Coverage's per-agent credit with ``agent_credit``: ``"difference"`` (``R − R_{−i}``) or
+    ``"centroid"`` (``R − ‖x_i − c_i‖/(10·s)``, ``c_i`` the centroid of agent ``i``'s Voronoi cell on
+    the reward lattice: the direction of Lloyd's descent of the coverage cost)."""
+
     horizon_is_terminal: bool = True
     """Treat the fixed horizon as terminal in GAE: the critic sees ``t / T`` in ``state()``, so the
     horizon is part of the MDP and there is nothing to bootstrap past it."""

@@ -58,7 +58,8 @@ class Trainer:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         torch.manual_seed(cfg.seed)
         self.env = BatchedSwarmEnv(cfg.scenario, n_envs=cfg.n_envs, seed=cfg.train_seed_base,
-                                   agent_credit=cfg.agent_credit, n_agents=cfg.n_agents, max_cycles=cfg.max_cycles)
+                                   agent_credit=cfg.agent_credit, coverage_credit=cfg.coverage_credit,
+                                   n_agents=cfg.n_agents, max_cycles=cfg.max_cycles)
         self.env_info = env_info_of(self.env.copies[0])
         self.actor_net = actor_net(self.env_info, cfg.actor_cells, cfg.actor_depth, cfg.initial_scale)
         if cfg.zero_init_mean:

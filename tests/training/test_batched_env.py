@@ -101,3 +101,24 @@ def test_coverage_credit_is_the_difference_reward():
 def test_agent_credit_needs_shaped_rewards():
     with pytest.raises(ValueError, match="agent_credit"):
         BatchedSwarmEnv("coverage", agent_credit=True, reward_mode="zero")
+
+
+def test_centroid_credit_matches_a_plain_loop() -> None:
+    import numpy as np
+
+    import spin_envs
+    from mappo_training.batched_env import credit_rewards
+
+    env = spin_envs.make("coverage").unwrapped
+    env.reset(seed=4)
+    pos, cfg = env.positions, env.config
+    axis = np.linspace(0.0, cfg.arena_size, cfg.lloyd_lattice)
+    sums, counts = np.zeros((10, 2)), np.zeros(10)
+    for x in axis:
+        for y in axis:
+            owner = int(np.argmin([np.hypot(x - p[0], y - p[1]) for p in pos]))
+            sums[owner] += (x, y)
+            counts[owner] += 1
+    centroid = np.where(counts[:, None] > 0, sums / np.maximum(counts, 1)[:, None], pos)
+    expected = -1.0 - np.linalg.norm(pos - centroid, axis=1) / 10.0
+    np.testing.assert_allclose(credit_rewards(env, -1.0, "centroid"), expected, atol=1e-12)
