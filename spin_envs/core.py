@@ -14,7 +14,6 @@ from scipy.sparse import csr_matrix
 from scipy.spatial import cKDTree
 
 from spin_envs.config import WorldConfig
-from spin_envs.exclusion import resolve_overlaps_sequential
 
 FloatArray = NDArray[np.float64]
 
@@ -260,6 +259,8 @@ def step_dynamics_cached(
     bounce(x, v, cfg)
     cache = None
     if cfg.exclusion == "sequential":
+        from spin_envs.exclusion import resolve_overlaps_sequential  # it builds on this module's pair query
+
         resolve_overlaps_sequential(x, v, cfg)
     if len(x) >= 2:
         # One neighbourhood query serves the exclusion sweeps and the observations;

@@ -22,9 +22,8 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
-
 from spin_envs.config import WorldConfig
+from spin_envs.core import _pairs_within
 
 FloatArray = NDArray[np.float64]
 
@@ -33,17 +32,9 @@ PUSH_TOLERANCE = 1e-6
 
 
 def _candidate_pairs(positions: FloatArray, radius: float) -> tuple[NDArray[np.intp], NDArray[np.intp], FloatArray]:
-    """Pairs ``i < j`` within ``radius`` (inclusive) and their distances."""
-    n = len(positions)
-    if n <= 256:
-        diff = positions[:, None, :] - positions[None, :, :]
-        d2 = np.einsum("ijk,ijk->ij", diff, diff)
-        i, j = np.nonzero(np.triu(d2 <= radius * radius, k=1))
-        return i, j, np.sqrt(d2[i, j])
-    pairs = cKDTree(positions).query_pairs(radius, output_type="ndarray")
-    i, j = pairs[:, 0], pairs[:, 1]
-    diff = positions[i] - positions[j]
-    return i, j, np.sqrt(np.einsum("ij,ij->i", diff, diff))
+    """Pairs ``i < j`` within ``radius`` (inclusive), from the world core's pair query, and their distances."""
+    i, j = _pairs_within(positions, radius)
+    return i, j, np.hypot(positions[i, 0] - positions[j, 0], positions[i, 1] - positions[j, 1])
 
 
 class _Neighbours:
