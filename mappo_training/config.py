@@ -92,6 +92,11 @@ class TrainConfig:
     ``"centroid"`` (``R − ‖x_i − c_i‖/(10·s)``, ``c_i`` the centroid of agent ``i``'s Voronoi cell on
     the reward lattice: the direction of Lloyd's descent of the coverage cost)."""
 
+    actor_features: str = "none"
+    """Inputs of the shared actor beyond the env's observation: ``"none"``, or ``"centroid"``, the
+    vector to the agent's Voronoi-cell centroid computed from the broadcast positions
+    (``networks.CentroidFeature``; the Coverage checkpoint uses it)."""
+
     horizon_is_terminal: bool = True
     """Treat the fixed horizon as terminal in GAE: the critic sees ``t / T`` in ``state()``, so the
     horizon is part of the MDP and there is nothing to bootstrap past it."""
@@ -131,6 +136,9 @@ class TrainConfig:
             value = getattr(self, name)
             _req(isinstance(value, int) and not isinstance(value, bool) and value >= 1, name, value, "an integer >= 1")
         _req(isinstance(self.seed, int) and self.seed >= 0, "seed", self.seed, "an integer >= 0")
+        _req(self.coverage_credit in ("difference", "centroid"), "coverage_credit", self.coverage_credit,
+             "'difference' or 'centroid'")
+        _req(self.actor_features in ("none", "centroid"), "actor_features", self.actor_features, "'none' or 'centroid'")
         _req(self.lr > 0, "lr", self.lr, "a number > 0")
         _req(0 < self.gamma <= 1, "gamma", self.gamma, "a number in (0, 1]")
         _req(0 <= self.gae_lambda <= 1, "gae_lambda", self.gae_lambda, "a number in [0, 1]")

@@ -10,6 +10,12 @@ share_params=True) → (loc, scale) (…, N, 5)``, a ``TanhNormal`` with ``low=0
 over the action box ``[hold, left, right, down, up]``; its deterministic action is
 ``(tanh(loc) + 1) / 2``.
 
+With ``features="centroid"`` (``TrainConfig.actor_features``) the actor first appends to
+every agent's observation the vector from it to the centroid of its Voronoi cell
+(:class:`CentroidFeature`), computed from the agents' broadcast positions, the same shared
+state the Lloyd controller reads: the descent direction of the coverage cost, which the
+shared MLP cannot derive from its own local observation.
+
 Critic: ``state (…, S) → features → MLP → V (…, 1)``, broadcast to every agent
 ``(…, N, 1)`` (one team value, SPEC §7). The features are the scaled state plus every
 agent's position relative to every target (``N·M·2``), which the critic would
@@ -20,6 +26,7 @@ observation]`` per agent and returns one value per agent.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -48,11 +55,46 @@ class FixedScale(nn.Module):
         return (x - self.offset) / self.scale
 
 
-def observation_scaling(env_info: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-    """Offset and scale ``(obs_dim,)`` for one agent's observation.
+#: Actor input features beyond the env's observation: name → extra dimensions per agent.
+ACTOR_FEATURES = {"none": 0, "centroid": 2}
+
+
+class CentroidFeature(nn.Module):
+    """Append ``c_i − x_i`` to every agent's observation: ``(…, N, obs_dim) → (…, N, obs_dim + 2)``.
+
+    ``x_i`` is agent ``i``'s own position (observation slots 0–1) and ``c_i`` the centroid of
+    its Voronoi cell clipped to the arena, sampled on the centres of a ``lattice × lattice``
+    grid (each point goes to its nearest agent, ties to the lower index); an agent whose cell
+    holds no point gets 0. Vectorised over every leading dimension, so it runs inside the
+    actor on collection steps and PPO minibatches alike.
+    """
+
+    def __init__(self, arena_size: float, lattice: int) -> None:
+        super().__init__()
+        axis = (torch.arange(lattice, dtype=torch.float32) + 0.5) * (arena_size / lattice)
+        points = torch.stack(torch.meshgrid(axis, axis, indexing="ij"), dim=-1).reshape(-1, 2)
+        # Derived from the config, so not part of the checkpoint's state dict.
+        self.register_buffer("points", points, persistent=False)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        x = obs[..., 0:2]                                                  # (…, N, 2)
+        d2 = (self.points.unsqueeze(-2) - x.unsqueeze(-3)).square().sum(-1)  # (…, Q, N)
+        owner = nn.functional.one_hot(d2.argmin(-1), x.shape[-2]).to(obs.dtype)  # (…, Q, N)
+        mass = owner.sum(-2).unsqueeze(-1)                                 # (…, N, 1)
+        centroid = owner.transpose(-1, -2) @ self.points / mass.clamp(min=1.0)
+        return torch.cat([obs, torch.where(mass > 0, centroid - x, torch.zeros_like(x))], dim=-1)
+
+
+def feature_lattice(n_agents: int) -> int:
+    """Grid points per axis for :class:`CentroidFeature`: 32, or ``⌈8√N⌉`` (~64 per cell) if more."""
+    return max(32, math.ceil(8 * math.sqrt(n_agents)))
+
+
+def observation_scaling(env_info: dict[str, Any], features: str = "none") -> tuple[np.ndarray, np.ndarray]:
+    """Offset and scale ``(obs_dim + ACTOR_FEATURES[features],)`` for one agent's (augmented) observation.
 
     Own position → ``[−1, 1]``; velocity / ``max_speed``; relative targets / ``L/4``;
-    relative peers / ``sense_radius``; the peer mask unchanged.
+    relative peers / ``sense_radius``; the peer mask unchanged; the centroid offset / ``sense_radius``.
     """
     half = env_info["arena_size"] / 2.0
     lay = observation_layout(env_info["n_targets"], env_info["k_max"])
@@ -62,7 +104,8 @@ def observation_scaling(env_info: dict[str, Any]) -> tuple[np.ndarray, np.ndarra
     scale[lay["velocity"]] = env_info["max_speed"]
     scale[lay["targets"]] = env_info["arena_size"] / 4.0
     scale[lay["peers"]] = env_info["sense_radius"]
-    return offset, scale
+    extra = ACTOR_FEATURES[features]
+    return np.concatenate([offset, np.zeros(extra)]), np.concatenate([scale, np.full(extra, env_info["sense_radius"])])
 
 
 class CriticNet(nn.Module):
@@ -102,14 +145,23 @@ class CriticNet(nn.Module):
 
 
 def actor_net(env_info: dict[str, Any], cells: int, depth: int, initial_scale: float,
-              n_agents: int | None = None) -> nn.Sequential:
-    """``obs (…, N, obs_dim) → (loc, scale)``; ``n_agents`` may differ from training (shared parameters)."""
+              n_agents: int | None = None, features: str = "none") -> nn.Sequential:
+    """``obs (…, N, obs_dim) → (loc, scale)``; ``n_agents`` may differ from training (shared parameters).
+
+    ``features``: a key of :data:`ACTOR_FEATURES`; ``"centroid"`` puts a :class:`CentroidFeature` first.
+    """
+    if features not in ACTOR_FEATURES:
+        raise ValueError(f"features={features!r} is invalid: expected one of {list(ACTOR_FEATURES)}")
     n = env_info["n_agents"] if n_agents is None else n_agents
+    front: list[nn.Module] = []
+    if features == "centroid":
+        front.append(CentroidFeature(env_info["arena_size"], feature_lattice(n)))
     return nn.Sequential(
-        FixedScale(*observation_scaling(env_info)),
+        *front,
+        FixedScale(*observation_scaling(env_info, features)),
         MultiAgentMLP(
-            n_agent_inputs=env_info["obs_dim"], n_agent_outputs=2 * 5, n_agents=n, centralized=False,
-            share_params=True, depth=depth, num_cells=cells, activation_class=nn.Tanh,
+            n_agent_inputs=env_info["obs_dim"] + ACTOR_FEATURES[features], n_agent_outputs=2 * 5, n_agents=n,
+            centralized=False, share_params=True, depth=depth, num_cells=cells, activation_class=nn.Tanh,
         ),
         NormalParamExtractor(scale_mapping=f"biased_softplus_{initial_scale}"),
     )
@@ -118,7 +170,8 @@ def actor_net(env_info: dict[str, Any], cells: int, depth: int, initial_scale: f
 def zero_loc_outputs(net: nn.Sequential) -> None:
     """Zero the last layer's weights and biases for the 5 ``loc`` outputs: mean action 0.5, no drift."""
     # MultiAgentMLP keeps its weights in a TensorDict ("params.<layer>.weight"); the output layer is last.
-    params = dict(net[1].named_parameters())
+    mlp = next(m for m in net if isinstance(m, MultiAgentMLP))
+    params = dict(mlp.named_parameters())
     layer = max(int(name.split(".")[-2]) for name in params if name.endswith("weight"))
     with torch.no_grad():
         for kind in ("weight", "bias"):

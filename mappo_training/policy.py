@@ -89,7 +89,7 @@ class MappoPolicy:
         self.source = source
         train_cfg = TrainConfig.from_dict(payload["config"])
         self.net = actor_net(info, train_cfg.actor_cells, train_cfg.actor_depth, train_cfg.initial_scale,
-                             n_agents=context.n_agents)
+                             n_agents=context.n_agents, features=train_cfg.actor_features)
         self.net.load_state_dict(payload["actor"])
         self.net.eval()
         self.trained_iteration = payload.get("iteration")

@@ -61,7 +61,8 @@ class Trainer:
                                    agent_credit=cfg.agent_credit, coverage_credit=cfg.coverage_credit,
                                    n_agents=cfg.n_agents, max_cycles=cfg.max_cycles)
         self.env_info = env_info_of(self.env.copies[0])
-        self.actor_net = actor_net(self.env_info, cfg.actor_cells, cfg.actor_depth, cfg.initial_scale)
+        self.actor_net = actor_net(self.env_info, cfg.actor_cells, cfg.actor_depth, cfg.initial_scale,
+                                   features=cfg.actor_features)
         if cfg.zero_init_mean:
             zero_loc_outputs(self.actor_net)
         self.actor = make_actor(self.actor_net)
