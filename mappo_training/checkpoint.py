@@ -53,6 +53,7 @@ def save_checkpoint(payload: dict[str, Any], path: str | os.PathLike[str]) -> Pa
             fh.flush()
             os.fsync(fh.fileno())
         load_checkpoint(tmp)  # never replace a good file by one that does not read back
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; a checkpoint is a data file to share
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -21,6 +21,7 @@ def test_round_trip(good, tmp_path):
     again = load_checkpoint(path)
     assert again["iteration"] == good["iteration"]
     assert [p.name for p in tmp_path.iterdir()] == ["c.pt"]  # no temporary file left
+    assert path.stat().st_mode & 0o777 == 0o644  # readable by others, not mkstemp's 0600
 
 
 @pytest.mark.parametrize("damage", ["truncate", "garbage", "empty"])
