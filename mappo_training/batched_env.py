@@ -40,15 +40,16 @@ from typing import Any
 
 import numpy as np
 import torch
+from scipy.spatial import cKDTree
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 import spin_envs
+from mappo_training.config import COVERAGE_CREDITS
 from spin_envs.env import SwarmEnv
-from scipy.spatial import cKDTree
-
 from spin_envs.scenarios.base import nearest_distances
+from spin_policies.lloyd import voronoi_centroids
 
 
 def credit_rewards(env: SwarmEnv, team_reward: float, coverage_credit: str = "difference") -> np.ndarray:
@@ -61,10 +62,7 @@ def credit_rewards(env: SwarmEnv, team_reward: float, coverage_credit: str = "di
         lattice = np.stack(np.meshgrid(axis, axis, indexing="ij"), axis=-1).reshape(-1, 2)
         if coverage_credit == "centroid":
             # Lloyd's descent direction: each agent is paid for being near its cell's centroid.
-            _, owner = cKDTree(pos).query(lattice, k=1)
-            mass = np.bincount(owner, minlength=len(pos))
-            centroid = np.stack([np.bincount(owner, lattice[:, a], len(pos)) for a in range(2)], 1)
-            centroid = np.where(mass[:, None] > 0, centroid / np.maximum(mass, 1)[:, None], pos)
+            centroid = voronoi_centroids(pos, lattice)
             return team_reward - np.linalg.norm(pos - centroid, axis=1) / (10.0 * cfg.scale)
         dist, owner = cKDTree(pos).query(lattice, k=2)
         h = np.mean(dist[:, 0] ** 2)
@@ -103,8 +101,8 @@ class BatchedSwarmEnv(EnvBase):
         if agent_credit and base.config.reward_mode != "shaped":
             raise ValueError("agent_credit=True needs reward_mode='shaped' (the shares split the shaped team reward)")
         self.agent_credit = agent_credit
-        if coverage_credit not in ("difference", "centroid"):
-            raise ValueError(f"coverage_credit={coverage_credit!r} is invalid: expected 'difference' or 'centroid'")
+        if coverage_credit not in COVERAGE_CREDITS:
+            raise ValueError(f"coverage_credit={coverage_credit!r} is invalid: expected one of {list(COVERAGE_CREDITS)}")
         self.coverage_credit = coverage_credit
         self._last_obs = np.zeros((n_envs, self.n_agents, self.obs_dim), np.float32)
         self._make_specs(base)

@@ -12,6 +12,13 @@ SCENARIOS = ("tracking", "coverage", "multi_goal")
 #: leaderboard's seeds (0 … 4).
 EVAL_SEEDS = (100, 101, 102, 103, 104)
 
+#: Per-agent credits of Coverage (``TrainConfig.coverage_credit``).
+COVERAGE_CREDITS = ("difference", "centroid")
+
+#: Actor inputs beyond the env's observation (``TrainConfig.actor_features``): name → extra
+#: dimensions per agent (``networks.CentroidFeature`` builds ``"centroid"``).
+ACTOR_FEATURES = {"none": 0, "centroid": 2}
+
 #: Training episode ``j`` is reset with ``(seed + 1) * TRAIN_SEED_STRIDE + j``.
 TRAIN_SEED_STRIDE = 10**6
 
@@ -136,9 +143,10 @@ class TrainConfig:
             value = getattr(self, name)
             _req(isinstance(value, int) and not isinstance(value, bool) and value >= 1, name, value, "an integer >= 1")
         _req(isinstance(self.seed, int) and self.seed >= 0, "seed", self.seed, "an integer >= 0")
-        _req(self.coverage_credit in ("difference", "centroid"), "coverage_credit", self.coverage_credit,
-             "'difference' or 'centroid'")
-        _req(self.actor_features in ("none", "centroid"), "actor_features", self.actor_features, "'none' or 'centroid'")
+        _req(self.coverage_credit in COVERAGE_CREDITS, "coverage_credit", self.coverage_credit,
+             f"one of {list(COVERAGE_CREDITS)}")
+        _req(self.actor_features in ACTOR_FEATURES, "actor_features", self.actor_features,
+             f"one of {list(ACTOR_FEATURES)}")
         _req(self.lr > 0, "lr", self.lr, "a number > 0")
         _req(0 < self.gamma <= 1, "gamma", self.gamma, "a number in (0, 1]")
         _req(0 <= self.gae_lambda <= 1, "gae_lambda", self.gae_lambda, "a number in [0, 1]")

@@ -35,6 +35,7 @@ from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import nn
 from torchrl.modules import MLP, MultiAgentMLP, ProbabilisticActor, TanhNormal
 
+from mappo_training.config import ACTOR_FEATURES
 from spin_envs.core import observation_layout
 
 OBS_KEY = ("agents", "observation")
@@ -53,10 +54,6 @@ class FixedScale(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return (x - self.offset) / self.scale
-
-
-#: Actor input features beyond the env's observation: name → extra dimensions per agent.
-ACTOR_FEATURES = {"none": 0, "centroid": 2}
 
 
 class CentroidFeature(nn.Module):
