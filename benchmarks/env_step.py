@@ -98,7 +98,13 @@ def time_blocks(
 
 
 def time_spin(
-    env_id: str, n: int, arena: float, repeats: int, budget_s: float, rng: np.random.Generator, exclusion: str = "sequential"
+    env_id: str,
+    n: int,
+    arena: float,
+    repeats: int,
+    budget_s: float,
+    rng: np.random.Generator,
+    exclusion: str = "sequential",
 ) -> Row:
     env = spin_envs.make(env_id, n_agents=n, arena_size=arena, exclusion=exclusion).unwrapped
     row = Row(n, "", arena)
@@ -113,7 +119,7 @@ def time_spin(
 
     row.arrays = time_blocks(lambda t: env.step_arrays(actions[t]), reset, lambda: env._needs_reset, steps, repeats)
     agents = env.possible_agents
-    dicts = [dict(zip(agents, actions[t].astype(np.float32))) for t in range(steps)]
+    dicts = [dict(zip(agents, actions[t].astype(np.float32), strict=True)) for t in range(steps)]
     reset()
     row.dicts = time_blocks(lambda t: env.step(dicts[t]), reset, lambda: not env.agents, steps, repeats)
     env.close()
@@ -168,7 +174,9 @@ def overlap_table(sizes: list[int], trials: int, seeds: int) -> None:
     from spin_envs import core
 
     rng = np.random.default_rng(0)
-    print("| N | density | one step, random actions | one step, inward rush | episodes, random actions | episodes, goal rush |")
+    print(
+        "| N | density | one step, random actions | one step, inward rush | episodes, random actions | episodes, goal rush |"
+    )
     print("|---:|---|---:|---:|---:|---:|")
     for n in sizes:
         for density, side_of in DENSITIES.items():
@@ -179,7 +187,9 @@ def overlap_table(sizes: list[int], trials: int, seeds: int) -> None:
                 x = core.sample_start(rng, cfg)
                 speed, angle = rng.uniform(0, 2.6, n), rng.uniform(0, 2 * np.pi, n)
                 v = np.stack([speed * np.cos(angle), speed * np.sin(angle)], axis=1)
-                worst["random"] = min(worst["random"], min_distance(core.step_dynamics(x, v, rng.random((n, 5)), cfg)[0]))
+                worst["random"] = min(
+                    worst["random"], min_distance(core.step_dynamics(x, v, rng.random((n, 5)), cfg)[0])
+                )
                 v_in, a_in = inward(x, side)
                 worst["inward"] = min(worst["inward"], min_distance(core.step_dynamics(x, v_in, a_in, cfg)[0]))
             episodes = {"random": np.inf, "rush": np.inf}
@@ -218,7 +228,9 @@ def sweeps_table(sizes: list[int], sweeps: list[int], seeds: int) -> None:
                     obs, truncated = env.reset_arrays(seed=seed), False
                     while not truncated:
                         rel = obs[:, env.layout["targets"]].reshape(n, -1, 2)
-                        obs, _, truncated = env.step_arrays(accelerate(rel[np.arange(n), np.argmin((rel**2).sum(-1), axis=1)]))
+                        obs, _, truncated = env.step_arrays(
+                            accelerate(rel[np.arange(n), np.argmin((rel**2).sum(-1), axis=1)])
+                        )
                         worst = min(worst, min_distance(env.positions))
                 cells.append(f"{worst:.3f}")
             print(f"| {n:,} | {density} | " + " | ".join(cells) + " |", flush=True)
@@ -232,13 +244,19 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=5, help="timed blocks per configuration")
     parser.add_argument("--block-seconds", type=float, default=0.4, help="target length of one timed block")
     parser.add_argument(
-        "--exclusion", default="sequential", choices=["sequential", "vectorized"],
+        "--exclusion",
+        default="sequential",
+        choices=["sequential", "vectorized"],
         help="body exclusion of the timed envs (default: %(default)s, the prototype's pair order)",
     )
     parser.add_argument("--overlap", action="store_true", help="print the body-exclusion tolerance table instead")
-    parser.add_argument("--trials", type=int, default=2000, help="--overlap: one-step trials at N = 10 (fewer for larger N)")
+    parser.add_argument(
+        "--trials", type=int, default=2000, help="--overlap: one-step trials at N = 10 (fewer for larger N)"
+    )
     parser.add_argument("--seeds", type=int, default=5, help="--overlap: episodes per policy")
-    parser.add_argument("--sweeps", type=int, nargs="*", default=[3, 10, 30, 100], help="--overlap: sweep counts to compare")
+    parser.add_argument(
+        "--sweeps", type=int, nargs="*", default=[3, 10, 30, 100], help="--overlap: sweep counts to compare"
+    )
     args = parser.parse_args(argv)
     if args.overlap:
         overlap_table([n for n in args.sizes if n <= 1000], args.trials, args.seeds)
@@ -264,7 +282,9 @@ def main(argv: list[str] | None = None) -> None:
     print()
     print("ms per step, wall clock (process CPU time in brackets), best of the timed blocks")
     print()
-    print("| N | density | arena side | `step_arrays` | dict `step` | mpe2 `simple_spread_v3` | speed-up vs mpe2, wall (arrays / dict) |")
+    print(
+        "| N | density | arena side | `step_arrays` | dict `step` | mpe2 `simple_spread_v3` | speed-up vs mpe2, wall (arrays / dict) |"
+    )
     print("|---:|---|---:|---:|---:|---:|---:|")
     for row in rows:
         ref = mpe2.get(row.n_agents) if row.density == "paper" else None
@@ -288,7 +308,12 @@ def main(argv: list[str] | None = None) -> None:
         r = by[10000, "paper"]
         checks.append(("N = 10,000 step ≤ 30 ms (paper density, step_arrays, wall)", r.arrays.wall <= 30.0))
     if (100, "paper") in by and mpe2.get(100):
-        checks.append(("≥ 100× faster than mpe2 at N = 100 (dict step, wall)", mpe2[100].wall / by[100, "paper"].dicts.wall >= 100))
+        checks.append(
+            (
+                "≥ 100× faster than mpe2 at N = 100 (dict step, wall)",
+                mpe2[100].wall / by[100, "paper"].dicts.wall >= 100,
+            )
+        )
     if (1000, "paper") in by and (10000, "paper") in by:
         exponent = math.log10(by[10000, "paper"].arrays.wall / by[1000, "paper"].arrays.wall)
         checks.append(("growth 1k → 10k ≤ N^1.2 (paper density, step_arrays, wall)", exponent <= 1.2))

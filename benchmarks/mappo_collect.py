@@ -43,11 +43,11 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(1)
     torch.manual_seed(0)
 
-    import spin_envs
     from tensordict.nn import set_composite_lp_aggregate
     from torchrl.collectors import Collector
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
+    import spin_envs
     from mappo_training.batched_env import BatchedSwarmEnv
     from mappo_training.networks import actor_net, env_info_of, make_actor
 
@@ -57,21 +57,30 @@ def main(argv: list[str] | None = None) -> None:
 
     stock = PettingZooWrapper(spin_envs.make(args.scenario), use_mask=False)
     stock.set_seed(0)
-    rows.append(("PettingZooWrapper(use_mask=False), 1 env",
-                 _rate(lambda: stock.rollout(steps, break_when_any_done=False), steps, args.repeats)))
+    rows.append(
+        (
+            "PettingZooWrapper(use_mask=False), 1 env",
+            _rate(lambda: stock.rollout(steps, break_when_any_done=False), steps, args.repeats),
+        )
+    )
     for e in (1, 16):
         env = BatchedSwarmEnv(args.scenario, n_envs=e, seed=0)
         n = max(steps // e, 120)
-        rows.append((f"BatchedSwarmEnv, E={e}",
-                     _rate(lambda env=env, n=n: env.rollout(n, break_when_any_done=False), n * e, args.repeats)))
+        rows.append(
+            (
+                f"BatchedSwarmEnv, E={e}",
+                _rate(lambda env=env, n=n: env.rollout(n, break_when_any_done=False), n * e, args.repeats),
+            )
+        )
 
     env = BatchedSwarmEnv(args.scenario, n_envs=16, seed=0)
     actor = make_actor(actor_net(env_info_of(env.copies[0]), 128, 2, 0.6))
     frames = 16 * 120
 
     def collect() -> None:
-        collector = Collector(env, actor, frames_per_batch=frames, total_frames=frames,
-                              auto_register_policy_transforms=False)
+        collector = Collector(
+            env, actor, frames_per_batch=frames, total_frames=frames, auto_register_policy_transforms=False
+        )
         for _ in collector:
             pass
         collector.shutdown()
@@ -80,7 +89,7 @@ def main(argv: list[str] | None = None) -> None:
 
     base = rows[0][1]
     print(f"scenario={args.scenario} N={env.n_agents} torch threads=1")
-    print(f"| path | team frames/s | vs stock |\n|---|---:|---:|")
+    print("| path | team frames/s | vs stock |\n|---|---:|---:|")
     for name, rate in rows:
         print(f"| {name} | {rate:,.0f} | {rate / base:.1f}x |")
 

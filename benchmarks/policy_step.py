@@ -13,8 +13,6 @@ import argparse
 import math
 import time
 
-import numpy as np
-
 import spin_envs
 import spin_policies
 

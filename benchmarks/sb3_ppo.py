@@ -25,8 +25,9 @@ import argparse
 import json
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -66,7 +67,9 @@ def make_vec_env(n_agents: int, num_vec_envs: int) -> Any:
     return SeededVecEnv(vec)
 
 
-def evaluate(act: Callable[[np.ndarray, np.random.Generator], np.ndarray], n_agents: int, seeds: list[int]) -> list[float]:
+def evaluate(
+    act: Callable[[np.ndarray, np.random.Generator], np.ndarray], n_agents: int, seeds: list[int]
+) -> list[float]:
     """Final mean agent–target distance of a joint policy ``act(obs (N, d), rng) -> (N, 5)``, one per seed."""
     finals = []
     for seed in seeds:
@@ -97,14 +100,18 @@ def summary(name: str, finals: list[float], initial: list[float]) -> dict[str, A
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--timesteps", type=int, default=1_200_000, help="agent-steps of experience (all slots together)")
+    parser.add_argument(
+        "--timesteps", type=int, default=1_200_000, help="agent-steps of experience (all slots together)"
+    )
     parser.add_argument("--n-agents", type=int, default=10)
     parser.add_argument("--num-vec-envs", type=int, default=4, help="env copies; slots = copies × agents")
     parser.add_argument("--n-steps", type=int, default=240, help="PPO rollout length per slot")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--eval-seeds", type=int, nargs="+", default=[100, 101, 102, 103, 104])
     parser.add_argument("--out", type=Path, default=Path("runs/sb3_ppo_tracking"))
-    parser.add_argument("--eval-only", type=Path, default=None, help="skip training; load model and stats from this folder")
+    parser.add_argument(
+        "--eval-only", type=Path, default=None, help="skip training; load model and stats from this folder"
+    )
     args = parser.parse_args(argv)
 
     import torch
@@ -138,7 +145,9 @@ def main(argv: list[str] | None = None) -> None:
         folder.mkdir(parents=True, exist_ok=True)
         model.save(folder / "model.zip")
         vec.save(str(folder / "vecnormalize.pkl"))
-        print(f"trained {model.num_timesteps:,} agent-steps in {train_s:.0f} s ({model.num_timesteps / train_s:,.0f}/s)")
+        print(
+            f"trained {model.num_timesteps:,} agent-steps in {train_s:.0f} s ({model.num_timesteps / train_s:,.0f}/s)"
+        )
         stats = vec
     else:
         train_s = None

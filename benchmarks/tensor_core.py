@@ -94,7 +94,7 @@ def run_tensor_bench(
             "speedup": dense_s / mps_s,
             "max_abs_diff": diff,
         }
-        for (size, bond_dim, diff, _), (mps_s, dense_s) in zip(cases, best)
+        for (size, bond_dim, diff, _), (mps_s, dense_s) in zip(cases, best, strict=True)
     ]
 
 

@@ -231,7 +231,7 @@ def score(
         body_radius: Overlaps count pairs closer than twice this.
     """
     pos, tgt = run.positions, run.targets
-    task = np.array([M.task_metric(scenario, p, g, arena_size) for p, g in zip(pos, tgt)])
+    task = np.array([M.task_metric(scenario, p, g, arena_size) for p, g in zip(pos, tgt, strict=True)])
     topologies = [build_topology(p, sense_radius, k_max) for p in pos]
     final_pos, final_tgt = pos[-1], tgt[-1]
     p90, mad = M.p90_and_mad(M.task_distances(scenario, final_pos, final_tgt))

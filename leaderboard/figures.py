@@ -69,13 +69,15 @@ def _mean_std(values: Sequence[float]) -> tuple[float, float]:
     arr = np.asarray(values, dtype=float)
     return float(arr.mean()), float(arr.std(ddof=0))
 
+
 def _final_by_n(ax: Any, records: list[dict], colour: Any, method: str) -> None:
     """One method's final task metric against N: mean ± σ over seeds, as error bars."""
     by_n = group_records(records, lambda r: r["n_agents"])
     ns = sorted(by_n)
     stats = [_mean_std([r["final"] for r in by_n[n]]) for n in ns]
-    ax.errorbar(ns, [m for m, _ in stats], yerr=[sd for _, sd in stats], marker="o", capsize=3, color=colour, label=method)
-
+    ax.errorbar(
+        ns, [m for m, _ in stats], yerr=[sd for _, sd in stats], marker="o", capsize=3, color=colour, label=method
+    )
 
 
 def _save(fig: plt.Figure, path: str | Path, bottom: float = 0.0) -> Path:
@@ -103,7 +105,7 @@ def _legend(fig: plt.Figure, axes: Any, ncol: int | None = None) -> float:
     """One legend below the panels for every labelled artist; returns the height it takes (figure fraction)."""
     handles: dict[str, Any] = {}
     for ax in np.ravel(axes):
-        for h, lab in zip(*ax.get_legend_handles_labels()):
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
             handles.setdefault(lab, h)
     labels = sorted(handles, key=lambda k: k.endswith("(paper)"))  # our curves first, the paper's after
     if labels:
@@ -127,7 +129,7 @@ def run_figure(records: Records, path: str | Path) -> Path:
     colours = _colours(methods)
     paper = {(p["scenario"], p["method"]): p["final"] for p in load_paper_table("table1")}
     fig, axes = plt.subplots(1, len(scenarios), figsize=(4.6 * len(scenarios), 3.8), squeeze=False)
-    for ax, scenario in zip(axes[0], scenarios):
+    for ax, scenario in zip(axes[0], scenarios, strict=True):
         sub = [r for r in records if r["scenario"] == scenario]
         groups = group_records(sub, label)
         names = [m for m in methods if m in groups]
@@ -137,7 +139,7 @@ def run_figure(records: Records, path: str | Path) -> Path:
         ax.axhline(np.mean([r["initial"] for r in sub]), color="0.4", ls="--", lw=1, label="initial (mean)")
         px = [(i, paper[(scenario, m)]) for i, m in enumerate(names) if (scenario, m) in paper]
         if px:
-            ax.scatter(*zip(*px), marker="D", color="k", zorder=3, label="paper")
+            ax.scatter(*zip(*px, strict=True), marker="D", color="k", zorder=3, label="paper")
         ax.set_xticks(x, names, rotation=20)
         ax.set_title(SCENARIO_LABELS.get(scenario, scenario))
         ax.set_ylabel(f"final {_METRIC.get(scenario, 'task metric')}")
@@ -155,14 +157,21 @@ def stress_figure(records: Records, path: str | Path) -> Path:
     paper = load_paper_table("table2")
     column = {"tracking": "track_dist_mean", "coverage": "cover_entropy_mean", "multi_goal": "multi_dist_mean"}
     fig, axes = plt.subplots(1, len(scenarios), figsize=(4.6 * len(scenarios), 3.8), squeeze=False)
-    for ax, scenario in zip(axes[0], scenarios):
+    for ax, scenario in zip(axes[0], scenarios, strict=True):
         for method, g in group_records([r for r in records if r["scenario"] == scenario], label).items():
             _final_by_n(ax, g, colours[method], method)
             ref = sorted(
                 (p["n_agents"], p[column[scenario]]) for p in paper if p["method"] == method and scenario in column
             )
             if ref:
-                ax.plot(*zip(*ref), ls="--", marker="x", color=colours[method], alpha=0.6, label=f"{method} (paper)")
+                ax.plot(
+                    *zip(*ref, strict=True),
+                    ls="--",
+                    marker="x",
+                    color=colours[method],
+                    alpha=0.6,
+                    label=f"{method} (paper)",
+                )
         ax.set_title(SCENARIO_LABELS.get(scenario, scenario))
         ax.set_xlabel("N agents")
         ax.set_ylabel(f"final {_METRIC.get(scenario, 'task metric')}")
@@ -223,7 +232,7 @@ def dropout_figure(records: Records, path: str | Path) -> Path:
     scenarios, methods = _scenarios(records), _methods(records)
     colours = _colours(methods)
     fig, axes = plt.subplots(1, len(scenarios), figsize=(4.8 * len(scenarios), 3.8), squeeze=False)
-    for ax, scenario in zip(axes[0], scenarios):
+    for ax, scenario in zip(axes[0], scenarios, strict=True):
         for method, (levels, finals, stds, _) in _level_curves(
             records, scenario, "dropout_rate", "noise_sigma"
         ).items():
@@ -250,7 +259,7 @@ def scaling_figure(records: Records, path: str | Path) -> Path:
         ("loop_s", 1.0, "full loop, T steps (s)"),
         ("controller_step_s", None, "controller step per agent (µs)"),
     ]
-    for ax, (name, scale, ylabel) in zip(axes[0], timing):
+    for ax, (name, scale, ylabel) in zip(axes[0], timing, strict=True):
         for method, g in group_records(records, label).items():
             by_n = group_records(g, lambda r: r["n_agents"])
             ns = sorted(by_n)
@@ -261,7 +270,8 @@ def scaling_figure(records: Records, path: str | Path) -> Path:
         _plain_log(ax)
         ax.grid(alpha=0.3, which="both")
     axes[0, 0].set_title("runtime (mean over scenarios and seeds)")
-    for ax, scenario in zip(axes[1], scenarios):
+    # The grid always has 3 columns; with fewer scenarios the last panels stay empty.
+    for ax, scenario in zip(axes[1], scenarios, strict=False):
         for method, g in group_records([r for r in records if r["scenario"] == scenario], label).items():
             _final_by_n(ax, g, colours[method], method)
         ax.set_title(SCENARIO_LABELS.get(scenario, scenario))
@@ -295,7 +305,7 @@ def tensor_figure(records: Records, path: str | Path) -> Path:
         ax.set_ylabel("one-site densities (µs)")
         ax.grid(alpha=0.3, which="both")
         ax = axes[1, col]
-        ax.plot(ms, [d[0] / p[0] for d, p in zip(dense, mps)], marker="o", color="k")
+        ax.plot(ms, [d[0] / p[0] for d, p in zip(dense, mps, strict=True)], marker="o", color="k")
         ax.axhline(1, color="0.5", lw=0.8, ls="--")
         _plain_log(ax)
         ax.set_ylabel("speed-up (enumeration / MPS)")
@@ -329,7 +339,7 @@ def diagnostics_figure(records: Records, scenario: str, path: str | Path) -> Pat
         ("clique_size", "mean clique size"),
         ("policy_entropy", "mean policy entropy (nats)"),
     ]
-    for ax, (name, title) in zip([axes[0, 0], axes[0, 1], axes[0, 2], axes[1, 0]], panels):
+    for ax, (name, title) in zip([axes[0, 0], axes[0, 1], axes[0, 2], axes[1, 0]], panels, strict=True):
         for method in methods:
             _band(ax, [r["traces"][name] for r in groups[method]], colours[method], method)
         ax.set_title(title)

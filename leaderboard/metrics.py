@@ -40,9 +40,7 @@ def _points(name: str, value: ArrayLike, *, min_rows: int = 1) -> NDArray[np.flo
     """Returns ``value`` as a finite ``(K, 2)`` float64 array, or raises naming ``name``."""
     arr = np.asarray(value, dtype=np.float64)
     if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < min_rows:
-        raise ValueError(
-            f"{name} must be an array of shape (K, 2) with K >= {min_rows}, got shape {arr.shape}"
-        )
+        raise ValueError(f"{name} must be an array of shape (K, 2) with K >= {min_rows}, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got NaN or inf")
     return arr
@@ -82,9 +80,7 @@ def arena_lattice(arena_size: float, lattice: int) -> NDArray[np.float64]:
     return np.column_stack([xx.ravel(), yy.ravel()])
 
 
-def nearest_agent(
-    points: ArrayLike, positions: ArrayLike
-) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+def nearest_agent(points: ArrayLike, positions: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
     """Distance to, and index of, the nearest agent for each query point.
 
     Args:
@@ -172,9 +168,7 @@ def spatial_entropy(positions: ArrayLike, arena_size: float = 100.0, bins: int =
     return float(max(entropy, 0.0) / np.log(n_bins * n_bins))
 
 
-def voronoi_areas(
-    positions: ArrayLike, arena_size: float = 100.0, lattice: int = 32
-) -> NDArray[np.float64]:
+def voronoi_areas(positions: ArrayLike, arena_size: float = 100.0, lattice: int = 32) -> NDArray[np.float64]:
     """Discrete Voronoi cell areas of the agents on an arena lattice.
 
     Each point of ``arena_lattice(L, lattice)`` goes to its nearest agent; an agent's area is
@@ -190,9 +184,7 @@ def voronoi_areas(
     return np.bincount(owner, minlength=pos.shape[0]).astype(np.float64) * cell_area
 
 
-def voronoi_area_variance(
-    positions: ArrayLike, arena_size: float = 100.0, lattice: int = 32
-) -> float:
+def voronoi_area_variance(positions: ArrayLike, arena_size: float = 100.0, lattice: int = 32) -> float:
     """Population variance (``ddof=0``) of :func:`voronoi_areas`, in (arena units²)²."""
     return float(np.var(voronoi_areas(positions, arena_size, lattice)))
 
@@ -285,9 +277,7 @@ def lloyd_cost(positions: ArrayLike, arena_size: float = 100.0, lattice: int = 6
     return float(np.mean(dist**2))
 
 
-def coverage_ratio(
-    positions: ArrayLike, arena_size: float = 100.0, radius: float = 15.0, lattice: int = 64
-) -> float:
+def coverage_ratio(positions: ArrayLike, arena_size: float = 100.0, radius: float = 15.0, lattice: int = 64) -> float:
     """Share of the arena lattice within ``radius`` (inclusive) of some agent.
 
     Args:
@@ -349,9 +339,7 @@ def overlap_count(positions: ArrayLike, min_distance: float = 4.0, tol: float = 
     return int(np.count_nonzero(gaps < threshold))
 
 
-def steps_to_fraction(
-    trace: ArrayLike, fraction: float = 0.9, higher_is_better: bool = False
-) -> int:
+def steps_to_fraction(trace: ArrayLike, fraction: float = 0.9, higher_is_better: bool = False) -> int:
     """First step at which the improvement reaches ``fraction`` of the final improvement.
 
     The improvement at step ``t`` is ``trace[0] − trace[t]`` (``trace[t] − trace[0]`` when
@@ -384,9 +372,7 @@ def higher_is_better(scenario: Scenario) -> bool:
     return _HIGHER_IS_BETTER[_scenario(scenario)]
 
 
-def task_metric(
-    scenario: Scenario, positions: ArrayLike, targets: ArrayLike, arena_size: float = 100.0
-) -> float:
+def task_metric(scenario: Scenario, positions: ArrayLike, targets: ArrayLike, arena_size: float = 100.0) -> float:
     """The scenario's primary metric (SPEC §3).
 
     Tracking: mean target distance; Coverage: spatial entropy (``targets`` unused);
@@ -403,9 +389,7 @@ def task_metric(
     return mean_nearest_goal_distance(positions, targets)
 
 
-def task_distances(
-    scenario: Scenario, positions: ArrayLike, targets: ArrayLike
-) -> NDArray[np.float64]:
+def task_distances(scenario: Scenario, positions: ArrayLike, targets: ArrayLike) -> NDArray[np.float64]:
     """Per-agent final distances behind P90 and MAD, shape ``(N,)``.
 
     Tracking: to the target; MultiGoal: to the nearest goal; Coverage: to the nearest anchor.

@@ -127,9 +127,7 @@ def episode_key(record: Mapping[str, Any]) -> EpisodeKey:
     """
     missing = [f for f in KEY_FIELDS[:5] if f not in record]
     if missing:
-        raise ValueError(
-            f"record lacks the episode key fields {missing}; required: {KEY_FIELDS[:5]}"
-        )
+        raise ValueError(f"record lacks the episode key fields {missing}; required: {KEY_FIELDS[:5]}")
     return (
         _key_str(record, "scenario"),
         _key_str(record, "policy"),
@@ -313,7 +311,7 @@ def summarize(
         names = list(metrics) if metrics is not None else list(dict.fromkeys(
             k for r in members for k, v in r.items() if k not in excluded and _is_number(v)
         ))  # fmt: skip
-        row: dict[str, Any] = dict(zip(fields, key))
+        row: dict[str, Any] = dict(zip(fields, key, strict=True))
         row["n_seeds"] = len(members)
         for name in names:
             values = np.array([float(r[name]) for r in members if _is_number(r.get(name))])
@@ -360,9 +358,7 @@ def format_markdown_table(
     return "\n".join(lines) + "\n"
 
 
-def format_csv_table(
-    rows: Sequence[Mapping[str, Any]], columns: Sequence[str] | None = None
-) -> str:
+def format_csv_table(rows: Sequence[Mapping[str, Any]], columns: Sequence[str] | None = None) -> str:
     """A CSV table with full-precision numbers (``repr``), ``"\\n"`` line endings.
 
     Args:

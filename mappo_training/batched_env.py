@@ -84,8 +84,15 @@ class BatchedSwarmEnv(EnvBase):
         **overrides: Scenario config fields, passed to ``spin_envs.make`` (``n_agents=…``).
     """
 
-    def __init__(self, scenario: str, n_envs: int = 1, seed: int | None = None, agent_credit: bool = False,
-                 coverage_credit: str = "difference", **overrides: Any) -> None:
+    def __init__(
+        self,
+        scenario: str,
+        n_envs: int = 1,
+        seed: int | None = None,
+        agent_credit: bool = False,
+        coverage_credit: str = "difference",
+        **overrides: Any,
+    ) -> None:
         if not isinstance(n_envs, int) or n_envs < 1:
             raise ValueError(f"n_envs={n_envs!r} is invalid: expected an integer >= 1")
         super().__init__(batch_size=torch.Size([n_envs]), device="cpu")
@@ -102,7 +109,9 @@ class BatchedSwarmEnv(EnvBase):
             raise ValueError("agent_credit=True needs reward_mode='shaped' (the shares split the shaped team reward)")
         self.agent_credit = agent_credit
         if coverage_credit not in COVERAGE_CREDITS:
-            raise ValueError(f"coverage_credit={coverage_credit!r} is invalid: expected one of {list(COVERAGE_CREDITS)}")
+            raise ValueError(
+                f"coverage_credit={coverage_credit!r} is invalid: expected one of {list(COVERAGE_CREDITS)}"
+            )
         self.coverage_credit = coverage_credit
         self._last_obs = np.zeros((n_envs, self.n_agents, self.obs_dim), np.float32)
         self._make_specs(base)
@@ -120,7 +129,8 @@ class BatchedSwarmEnv(EnvBase):
                 observation=Bounded(
                     torch.as_tensor(obs_space.low).expand(e, n, self.obs_dim).clone(),
                     torch.as_tensor(obs_space.high).expand(e, n, self.obs_dim).clone(),
-                    shape=(e, n, self.obs_dim), dtype=torch.float32,
+                    shape=(e, n, self.obs_dim),
+                    dtype=torch.float32,
                 ),
                 shape=(e, n),
             ),

@@ -93,8 +93,14 @@ def _check_fields(payload: dict[str, Any], where: str) -> None:
         raise CheckpointError(f"checkpoint {where} is incomplete: missing {missing}")
 
 
-def check_compatible(payload: dict[str, Any], scenario: str, n_agents: int, obs_dim: int,
-                     where: str = "checkpoint", allow_other_n: bool = False) -> None:
+def check_compatible(
+    payload: dict[str, Any],
+    scenario: str,
+    n_agents: int,
+    obs_dim: int,
+    where: str = "checkpoint",
+    allow_other_n: bool = False,
+) -> None:
     """Refuse a checkpoint for another scenario, ``N`` or observation size.
 
     Raises:

@@ -38,20 +38,28 @@ def _parse_set(items: list[str]) -> dict[str, Any]:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="spin-mappo-train", description="Train a shared-parameter MAPPO policy on a spin-bench scenario (TorchRL).",
-        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("Examples::", 1)[1],
+        prog="spin-mappo-train",
+        description="Train a shared-parameter MAPPO policy on a spin-bench scenario (TorchRL).",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=__doc__.split("Examples::", 1)[1],
     )
     parser.add_argument("--scenario", required=True, choices=SCENARIOS, help="scenario short name")
-    parser.add_argument("--frames", type=int, default=TrainConfig.total_frames,
-                        help="total team frames (default %(default)s); on --resume, the new total")
+    parser.add_argument(
+        "--frames",
+        type=int,
+        default=TrainConfig.total_frames,
+        help="total team frames (default %(default)s); on --resume, the new total",
+    )
     parser.add_argument("--seed", type=int, default=0, help="run seed (training episodes use (seed+1)*10^6 + j)")
     parser.add_argument("--out", required=True, type=Path, help="folder for checkpoint.pt and the logs")
     parser.add_argument("--n-agents", type=int, default=TrainConfig.n_agents, help="number of agents N")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
-    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                        help="override any TrainConfig field (repeatable)")
-    parser.add_argument("--export", type=Path, default=None,
-                        help="at the end, write the small actor-only policy checkpoint here")
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="FIELD=VALUE", help="override any TrainConfig field (repeatable)"
+    )
+    parser.add_argument(
+        "--export", type=Path, default=None, help="at the end, write the small actor-only policy checkpoint here"
+    )
     parser.add_argument("--no-progress", action="store_true", help="hide the tqdm progress bar")
     return parser
 
@@ -59,8 +67,13 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        config = TrainConfig(scenario=args.scenario, total_frames=args.frames, seed=args.seed,
-                             n_agents=args.n_agents, **_parse_set(args.set))
+        config = TrainConfig(
+            scenario=args.scenario,
+            total_frames=args.frames,
+            seed=args.seed,
+            n_agents=args.n_agents,
+            **_parse_set(args.set),
+        )
     except (TypeError, ValueError) as err:
         print(f"spin-mappo-train: {err}", file=sys.stderr)
         return 2
@@ -77,9 +90,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"spin-mappo-train: {err}", file=sys.stderr)
         return 1
     ev = summary.get("eval") or {}
-    print(json.dumps({k: summary[k] for k in ("scenario", "iteration", "frames", "wall_s")}
-                     | {k: ev.get(k) for k in ("final_mean", "final_std", "initial_mean", "lloyd_final_mean",
-                                               "lloyd_initial_mean")}))
+    print(
+        json.dumps(
+            {k: summary[k] for k in ("scenario", "iteration", "frames", "wall_s")}
+            | {
+                k: ev.get(k)
+                for k in ("final_mean", "final_std", "initial_mean", "lloyd_final_mean", "lloyd_initial_mean")
+            }
+        )
+    )
     return 0
 
 

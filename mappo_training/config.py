@@ -138,15 +138,35 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         _req(self.scenario in SCENARIOS, "scenario", self.scenario, f"one of {list(SCENARIOS)}")
-        for name in ("n_agents", "total_frames", "n_envs", "max_cycles", "ppo_epochs", "minibatch_frames",
-                     "actor_cells", "actor_depth", "critic_cells", "critic_depth", "checkpoint_every", "eval_every"):
+        for name in (
+            "n_agents",
+            "total_frames",
+            "n_envs",
+            "max_cycles",
+            "ppo_epochs",
+            "minibatch_frames",
+            "actor_cells",
+            "actor_depth",
+            "critic_cells",
+            "critic_depth",
+            "checkpoint_every",
+            "eval_every",
+        ):
             value = getattr(self, name)
             _req(isinstance(value, int) and not isinstance(value, bool) and value >= 1, name, value, "an integer >= 1")
         _req(isinstance(self.seed, int) and self.seed >= 0, "seed", self.seed, "an integer >= 0")
-        _req(self.coverage_credit in COVERAGE_CREDITS, "coverage_credit", self.coverage_credit,
-             f"one of {list(COVERAGE_CREDITS)}")
-        _req(self.actor_features in ACTOR_FEATURES, "actor_features", self.actor_features,
-             f"one of {list(ACTOR_FEATURES)}")
+        _req(
+            self.coverage_credit in COVERAGE_CREDITS,
+            "coverage_credit",
+            self.coverage_credit,
+            f"one of {list(COVERAGE_CREDITS)}",
+        )
+        _req(
+            self.actor_features in ACTOR_FEATURES,
+            "actor_features",
+            self.actor_features,
+            f"one of {list(ACTOR_FEATURES)}",
+        )
         _req(self.lr > 0, "lr", self.lr, "a number > 0")
         _req(0 < self.gamma <= 1, "gamma", self.gamma, "a number in (0, 1]")
         _req(0 <= self.gae_lambda <= 1, "gae_lambda", self.gae_lambda, "a number in [0, 1]")
@@ -156,13 +176,17 @@ class TrainConfig:
         _req(self.reward_scale > 0, "reward_scale", self.reward_scale, "a number > 0")
         _req(self.initial_scale > 0, "initial_scale", self.initial_scale, "a number > 0")
         _req(
-            self.minibatch_frames <= self.frames_per_batch, "minibatch_frames", self.minibatch_frames,
+            self.minibatch_frames <= self.frames_per_batch,
+            "minibatch_frames",
+            self.minibatch_frames,
             f"at most frames_per_batch = n_envs * max_cycles = {self.frames_per_batch}",
         )
         seeds = tuple(self.eval_seeds)
         _req(
             len(seeds) >= 1 and all(isinstance(s, int) and 0 <= s < TRAIN_SEED_STRIDE for s in seeds),
-            "eval_seeds", self.eval_seeds, f"a non-empty tuple of integers in [0, {TRAIN_SEED_STRIDE})",
+            "eval_seeds",
+            self.eval_seeds,
+            f"a non-empty tuple of integers in [0, {TRAIN_SEED_STRIDE})",
         )
         object.__setattr__(self, "eval_seeds", seeds)
 
@@ -188,7 +212,7 @@ class TrainConfig:
         return out
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "TrainConfig":
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
         """Inverse of :meth:`to_dict`; an unknown key is an error."""
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - names)
@@ -199,6 +223,6 @@ class TrainConfig:
             data["eval_seeds"] = tuple(data["eval_seeds"])
         return cls(**data)
 
-    def replace(self, **changes: Any) -> "TrainConfig":
+    def replace(self, **changes: Any) -> TrainConfig:
         """A copy with some fields changed (validated)."""
         return dataclasses.replace(self, **changes)

@@ -10,7 +10,8 @@ through :class:`mappo_training.policy.MappoPolicy`.
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import torch

@@ -74,10 +74,10 @@ class CentroidFeature(nn.Module):
         self.register_buffer("points", points, persistent=False)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        x = obs[..., 0:2]                                                  # (…, N, 2)
+        x = obs[..., 0:2]  # (…, N, 2)
         d2 = (self.points.unsqueeze(-2) - x.unsqueeze(-3)).square().sum(-1)  # (…, Q, N)
         owner = nn.functional.one_hot(d2.argmin(-1), x.shape[-2]).to(obs.dtype)  # (…, Q, N)
-        mass = owner.sum(-2).unsqueeze(-1)                                 # (…, N, 1)
+        mass = owner.sum(-2).unsqueeze(-1)  # (…, N, 1)
         centroid = owner.transpose(-1, -2) @ self.points / mass.clamp(min=1.0)
         return torch.cat([obs, torch.where(mass > 0, centroid - x, torch.zeros_like(x))], dim=-1)
 
@@ -119,14 +119,16 @@ class CriticNet(nn.Module):
         self.n_agents, self.n_targets = n, m
         s_dim = 4 * n + 2 * m + 1
         offset = np.concatenate([np.full(2 * n, size / 2), np.zeros(2 * n), np.full(2 * m, size / 2), [0.0]])
-        scale = np.concatenate([np.full(2 * n, size / 2), np.full(2 * n, env_info["max_speed"]),
-                                np.full(2 * m, size / 2), [1.0]])
+        scale = np.concatenate(
+            [np.full(2 * n, size / 2), np.full(2 * n, env_info["max_speed"]), np.full(2 * m, size / 2), [1.0]]
+        )
         self.scale_state = FixedScale(offset, scale)
         self.rel_scale = size / 4.0
         own = env_info["obs_dim"] if per_agent else 0
         self.scale_obs = FixedScale(*observation_scaling(env_info)) if per_agent else None
-        self.mlp = MLP(in_features=s_dim + 2 * n * m + own, out_features=1, depth=depth, num_cells=cells,
-                       activation_class=nn.Tanh)
+        self.mlp = MLP(
+            in_features=s_dim + 2 * n * m + own, out_features=1, depth=depth, num_cells=cells, activation_class=nn.Tanh
+        )
 
     def forward(self, state: torch.Tensor, obs: torch.Tensor | None = None) -> torch.Tensor:
         n, m = self.n_agents, self.n_targets
@@ -141,8 +143,14 @@ class CriticNet(nn.Module):
         return value.unsqueeze(-2).expand(*value.shape[:-1], n, 1)
 
 
-def actor_net(env_info: dict[str, Any], cells: int, depth: int, initial_scale: float,
-              n_agents: int | None = None, features: str = "none") -> nn.Sequential:
+def actor_net(
+    env_info: dict[str, Any],
+    cells: int,
+    depth: int,
+    initial_scale: float,
+    n_agents: int | None = None,
+    features: str = "none",
+) -> nn.Sequential:
     """``obs (…, N, obs_dim) → (loc, scale)``; ``n_agents`` may differ from training (shared parameters).
 
     ``features``: a key of :data:`ACTOR_FEATURES`; ``"centroid"`` puts a :class:`CentroidFeature` first.
@@ -157,8 +165,14 @@ def actor_net(env_info: dict[str, Any], cells: int, depth: int, initial_scale: f
         *front,
         FixedScale(*observation_scaling(env_info, features)),
         MultiAgentMLP(
-            n_agent_inputs=env_info["obs_dim"] + ACTOR_FEATURES[features], n_agent_outputs=2 * 5, n_agents=n,
-            centralized=False, share_params=True, depth=depth, num_cells=cells, activation_class=nn.Tanh,
+            n_agent_inputs=env_info["obs_dim"] + ACTOR_FEATURES[features],
+            n_agent_outputs=2 * 5,
+            n_agents=n,
+            centralized=False,
+            share_params=True,
+            depth=depth,
+            num_cells=cells,
+            activation_class=nn.Tanh,
         ),
         NormalParamExtractor(scale_mapping=f"biased_softplus_{initial_scale}"),
     )

@@ -57,7 +57,11 @@ def plot_run(run_dir: str | Path, out_dir: str | Path) -> Path:
     axes[0].set(xlabel="team frames (thousands)", ylabel=ret_label, title=f"{scenario}: return")
     axes[1].errorbar(ev["frames"], ev["final_mean"], yerr=ev["final_std"], lw=1, capsize=2)
     axes[1].axhline(ev["initial_mean"][0], ls="--", c="grey", lw=1, label="initial state")
-    axes[1].set(xlabel="team frames (thousands)", ylabel=METRIC_LABEL[scenario], title=f"eval (deterministic, {_seed_label(summary)})")
+    axes[1].set(
+        xlabel="team frames (thousands)",
+        ylabel=METRIC_LABEL[scenario],
+        title=f"eval (deterministic, {_seed_label(summary)})",
+    )
     if scenario == "coverage":
         axes[2].errorbar(ev["frames"], ev["lloyd_final_mean"], yerr=ev["lloyd_final_std"], lw=1, capsize=2)
         axes[2].axhline(ev["lloyd_initial_mean"][0], ls="--", c="grey", lw=1, label="initial state")

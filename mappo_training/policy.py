@@ -68,28 +68,47 @@ class MappoPolicy:
         CheckpointError: if the checkpoint is for another scenario, ``N`` or observation size.
     """
 
-    def __init__(self, payload: dict[str, Any], context: PolicyContext | None = None,
-                 config: MappoPolicyConfig | None = None, source: str = "checkpoint") -> None:
+    def __init__(
+        self,
+        payload: dict[str, Any],
+        context: PolicyContext | None = None,
+        config: MappoPolicyConfig | None = None,
+        source: str = "checkpoint",
+    ) -> None:
         torch.set_num_threads(1)
         self.config = config if config is not None else MappoPolicyConfig()
         info = dict(payload["env_info"])
         if context is None:
             context = PolicyContext(
-                scenario=payload["scenario"], n_agents=payload["n_agents"], n_targets=info["n_targets"],
-                k_max=info["k_max"], arena_size=info["arena_size"], sense_radius=info["sense_radius"],
+                scenario=payload["scenario"],
+                n_agents=payload["n_agents"],
+                n_targets=info["n_targets"],
+                k_max=info["k_max"],
+                arena_size=info["arena_size"],
+                sense_radius=info["sense_radius"],
                 agents=tuple(f"agent_{i}" for i in range(payload["n_agents"])),
             )
-        check_compatible(payload, context.scenario, context.n_agents, context.obs_dim, where=source,
-                         allow_other_n=self.config.allow_other_n)
+        check_compatible(
+            payload,
+            context.scenario,
+            context.n_agents,
+            context.obs_dim,
+            where=source,
+            allow_other_n=self.config.allow_other_n,
+        )
         if context.arena_size != info["arena_size"] and not self.config.allow_other_n:
-            raise CheckpointError(
-                f"{source} was trained in arena_size={info['arena_size']}, not {context.arena_size}"
-            )
+            raise CheckpointError(f"{source} was trained in arena_size={info['arena_size']}, not {context.arena_size}")
         self.context = context
         self.source = source
         train_cfg = TrainConfig.from_dict(payload["config"])
-        self.net = actor_net(info, train_cfg.actor_cells, train_cfg.actor_depth, train_cfg.initial_scale,
-                             n_agents=context.n_agents, features=train_cfg.actor_features)
+        self.net = actor_net(
+            info,
+            train_cfg.actor_cells,
+            train_cfg.actor_depth,
+            train_cfg.initial_scale,
+            n_agents=context.n_agents,
+            features=train_cfg.actor_features,
+        )
         self.net.load_state_dict(payload["actor"])
         self.net.eval()
         self.trained_iteration = payload.get("iteration")
@@ -98,14 +117,14 @@ class MappoPolicy:
 
     # ------------------------------------------------------------ constructors
     @classmethod
-    def from_checkpoint(cls, path: str | Path, env: Any = None, **overrides: Any) -> "MappoPolicy":
+    def from_checkpoint(cls, path: str | Path, env: Any = None, **overrides: Any) -> MappoPolicy:
         """Load a checkpoint file; with ``env``, refuse it unless it fits that env."""
         config = _config(overrides, checkpoint=str(path))
         context = PolicyContext.from_env(env) if env is not None else None
         return cls(load_checkpoint(path), context, config, source=f"checkpoint {path}")
 
     @classmethod
-    def for_env(cls, env: Any, **overrides: Any) -> "MappoPolicy":
+    def for_env(cls, env: Any, **overrides: Any) -> MappoPolicy:
         """The policy for ``env``: the shipped checkpoint of its scenario, or ``checkpoint=PATH``."""
         config = _config(overrides)
         context = PolicyContext.from_env(env)

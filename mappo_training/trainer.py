@@ -32,14 +32,44 @@ from mappo_training.checkpoint import CheckpointError, check_compatible, load_ch
 from mappo_training.config import TrainConfig
 from mappo_training.evaluate import evaluate_net
 from mappo_training.networks import (
-    ACTION_KEY, LOG_PROB_KEY, VALUE_KEY, actor_net, env_info_of, make_actor, make_critic, zero_loc_outputs,
+    ACTION_KEY,
+    LOG_PROB_KEY,
+    VALUE_KEY,
+    actor_net,
+    env_info_of,
+    make_actor,
+    make_critic,
+    zero_loc_outputs,
 )
 
 CHECKPOINT_NAME = "checkpoint.pt"
-TRAIN_FIELDS = ("iteration", "frames", "wall_s", "episode_return", "final_reward", "loss_objective",
-                "loss_critic", "loss_entropy", "entropy", "kl_approx", "clip_fraction", "lr", "frames_per_s")
-EVAL_FIELDS = ("iteration", "frames", "wall_s", "final_mean", "final_std", "initial_mean", "lloyd_final_mean",
-               "lloyd_final_std", "lloyd_initial_mean", "return_mean")
+TRAIN_FIELDS = (
+    "iteration",
+    "frames",
+    "wall_s",
+    "episode_return",
+    "final_reward",
+    "loss_objective",
+    "loss_critic",
+    "loss_entropy",
+    "entropy",
+    "kl_approx",
+    "clip_fraction",
+    "lr",
+    "frames_per_s",
+)
+EVAL_FIELDS = (
+    "iteration",
+    "frames",
+    "wall_s",
+    "final_mean",
+    "final_std",
+    "initial_mean",
+    "lloyd_final_mean",
+    "lloyd_final_std",
+    "lloyd_initial_mean",
+    "return_mean",
+)
 
 
 class Trainer:
@@ -57,22 +87,40 @@ class Trainer:
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         torch.manual_seed(cfg.seed)
-        self.env = BatchedSwarmEnv(cfg.scenario, n_envs=cfg.n_envs, seed=cfg.train_seed_base,
-                                   agent_credit=cfg.agent_credit, coverage_credit=cfg.coverage_credit,
-                                   n_agents=cfg.n_agents, max_cycles=cfg.max_cycles)
+        self.env = BatchedSwarmEnv(
+            cfg.scenario,
+            n_envs=cfg.n_envs,
+            seed=cfg.train_seed_base,
+            agent_credit=cfg.agent_credit,
+            coverage_credit=cfg.coverage_credit,
+            n_agents=cfg.n_agents,
+            max_cycles=cfg.max_cycles,
+        )
         self.env_info = env_info_of(self.env.copies[0])
-        self.actor_net = actor_net(self.env_info, cfg.actor_cells, cfg.actor_depth, cfg.initial_scale,
-                                   features=cfg.actor_features)
+        self.actor_net = actor_net(
+            self.env_info, cfg.actor_cells, cfg.actor_depth, cfg.initial_scale, features=cfg.actor_features
+        )
         if cfg.zero_init_mean:
             zero_loc_outputs(self.actor_net)
         self.actor = make_actor(self.actor_net)
         self.critic = make_critic(self.env_info, cfg.critic_cells, cfg.critic_depth, per_agent=cfg.agent_credit)
         self.loss = ClipPPOLoss(
-            self.actor, self.critic, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.entropy_coeff,
-            critic_coeff=cfg.critic_coeff, loss_critic_type="l2", normalize_advantage=False,
+            self.actor,
+            self.critic,
+            clip_epsilon=cfg.clip_epsilon,
+            entropy_coeff=cfg.entropy_coeff,
+            critic_coeff=cfg.critic_coeff,
+            loss_critic_type="l2",
+            normalize_advantage=False,
         )
-        self.loss.set_keys(reward=("agents", "reward"), action=ACTION_KEY, sample_log_prob=LOG_PROB_KEY,
-                           value=VALUE_KEY, done=("agents", "done"), terminated=("agents", "terminated"))
+        self.loss.set_keys(
+            reward=("agents", "reward"),
+            action=ACTION_KEY,
+            sample_log_prob=LOG_PROB_KEY,
+            value=VALUE_KEY,
+            done=("agents", "done"),
+            terminated=("agents", "terminated"),
+        )
         self.loss.make_value_estimator(ValueEstimators.GAE, gamma=cfg.gamma, lmbda=cfg.gae_lambda)
         self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr)
         self.actor_params = list(self.actor_net.parameters())
@@ -142,13 +190,16 @@ class Trainer:
         """Agent-level done flags, GAE and batch-normalised advantages, in place on ``(E, T)`` data."""
         shape = data.get(("next", "agents", "reward")).shape
         done = data.get(("next", "done")).unsqueeze(-1).expand(shape)
-        terminated = done if self.config.horizon_is_terminal else data.get(("next", "terminated")).unsqueeze(-1).expand(shape)
+        terminated = (
+            done if self.config.horizon_is_terminal else data.get(("next", "terminated")).unsqueeze(-1).expand(shape)
+        )
         data.set(("next", "agents", "done"), done.clone())
         data.set(("next", "agents", "terminated"), terminated.clone())
         data.set(("next", "agents", "reward"), data.get(("next", "agents", "reward")) * self.config.reward_scale)
         with torch.no_grad():
-            self.loss.value_estimator(data, params=self.loss.critic_network_params,
-                                      target_params=self.loss.target_critic_network_params)
+            self.loss.value_estimator(
+                data, params=self.loss.critic_network_params, target_params=self.loss.target_critic_network_params
+            )
         adv = data.get("advantage")
         data.set("advantage", (adv - adv.mean()) / (adv.std() + 1e-8))
 
@@ -176,7 +227,9 @@ class Trainer:
     def evaluate(self) -> dict[str, Any]:
         """Deterministic evaluation on ``config.eval_seeds``."""
         cfg = self.config
-        return evaluate_net(self.actor_net, cfg.scenario, cfg.eval_seeds, n_agents=cfg.n_agents, max_cycles=cfg.max_cycles)
+        return evaluate_net(
+            self.actor_net, cfg.scenario, cfg.eval_seeds, n_agents=cfg.n_agents, max_cycles=cfg.max_cycles
+        )
 
     def run(self, progress: bool = True, stop_after_iterations: int | None = None) -> dict[str, Any]:
         """Train until ``total_frames``; returns the summary.
@@ -193,14 +246,24 @@ class Trainer:
         remaining = cfg.n_iterations - self.iteration
         train_log = _CsvLog(self.out_dir / "train_log.csv", TRAIN_FIELDS, self.iteration)
         eval_log = _CsvLog(self.out_dir / "eval_log.csv", EVAL_FIELDS, self.iteration)
-        bar = tqdm(total=cfg.n_iterations * cfg.frames_per_batch, initial=self.frames, unit="frames",
-                   disable=not progress, desc=f"mappo {cfg.scenario}", dynamic_ncols=True)
+        bar = tqdm(
+            total=cfg.n_iterations * cfg.frames_per_batch,
+            initial=self.frames,
+            unit="frames",
+            disable=not progress,
+            desc=f"mappo {cfg.scenario}",
+            dynamic_ncols=True,
+        )
         summary: dict[str, Any] = {}
         if remaining > 0:
             rng_state = torch.get_rng_state()
-            collector = Collector(self.env, self.actor, frames_per_batch=cfg.frames_per_batch,
-                                  total_frames=remaining * cfg.frames_per_batch,
-                                  auto_register_policy_transforms=False)
+            collector = Collector(
+                self.env,
+                self.actor,
+                frames_per_batch=cfg.frames_per_batch,
+                total_frames=remaining * cfg.frames_per_batch,
+                auto_register_policy_transforms=False,
+            )
             torch.set_rng_state(rng_state)  # building the collector must not shift the run's RNG stream
             tick = time.perf_counter()
             done_here = 0
@@ -217,9 +280,18 @@ class Trainer:
                 self.frames += cfg.frames_per_batch
                 now = time.perf_counter()
                 self.wall_s += now - tick
-                train_log.write({"iteration": self.iteration, "frames": self.frames, "wall_s": round(self.wall_s, 2),
-                                 "episode_return": episode_return, "final_reward": final_reward, **stats, "lr": lr,
-                                 "frames_per_s": cfg.frames_per_batch / max(now - tick, 1e-9)})
+                train_log.write(
+                    {
+                        "iteration": self.iteration,
+                        "frames": self.frames,
+                        "wall_s": round(self.wall_s, 2),
+                        "episode_return": episode_return,
+                        "final_reward": final_reward,
+                        **stats,
+                        "lr": lr,
+                        "frames_per_s": cfg.frames_per_batch / max(now - tick, 1e-9),
+                    }
+                )
                 last = self.iteration == cfg.n_iterations
                 if self.iteration % cfg.eval_every == 0 or last:
                     ev = self.evaluate()
@@ -271,8 +343,13 @@ class _CsvLog:
             )
 
 
-def train(config: TrainConfig, out_dir: str | Path, resume: bool = False, progress: bool = True,
-          stop_after_iterations: int | None = None) -> dict[str, Any]:
+def train(
+    config: TrainConfig,
+    out_dir: str | Path,
+    resume: bool = False,
+    progress: bool = True,
+    stop_after_iterations: int | None = None,
+) -> dict[str, Any]:
     """Train (or resume) a MAPPO run.
 
     Args:

@@ -74,9 +74,13 @@ class WorldConfig:
     def __post_init__(self) -> None:
         _require(
             isinstance(self.n_agents, int) and not isinstance(self.n_agents, bool) and self.n_agents >= 1,
-            "n_agents", self.n_agents, "an integer >= 1",
+            "n_agents",
+            self.n_agents,
+            "an integer >= 1",
         )
-        _require(math.isfinite(self.arena_size) and self.arena_size > 0, "arena_size", self.arena_size, "a finite number > 0")
+        _require(
+            math.isfinite(self.arena_size) and self.arena_size > 0, "arena_size", self.arena_size, "a finite number > 0"
+        )
         _require(
             isinstance(self.max_cycles, int) and self.max_cycles >= 1, "max_cycles", self.max_cycles, "an integer >= 1"
         )
@@ -87,21 +91,31 @@ class WorldConfig:
         _require(self.accel_gain >= 0, "accel_gain", self.accel_gain, "a number >= 0")
         _require(self.max_speed > 0, "max_speed", self.max_speed, "a number > 0")
         _require(-1 <= self.wall_bounce <= 0, "wall_bounce", self.wall_bounce, "a number in [-1, 0]")
-        _require(0 <= self.push_velocity_factor <= 1, "push_velocity_factor", self.push_velocity_factor, "a number in [0, 1]")
+        _require(
+            0 <= self.push_velocity_factor <= 1, "push_velocity_factor", self.push_velocity_factor, "a number in [0, 1]"
+        )
         _require(
             isinstance(self.exclusion_sweeps, int) and self.exclusion_sweeps >= 0,
-            "exclusion_sweeps", self.exclusion_sweeps, "an integer >= 0",
+            "exclusion_sweeps",
+            self.exclusion_sweeps,
+            "an integer >= 0",
         )
         _require(
-            0 <= self.start_margin < self.arena_size / 2, "start_margin", self.start_margin,
+            0 <= self.start_margin < self.arena_size / 2,
+            "start_margin",
+            self.start_margin,
             f"a number in [0, arena_size/2 = {self.arena_size / 2})",
         )
-        _require(self.exclusion in ("sequential", "vectorized"), "exclusion", self.exclusion, "'sequential' or 'vectorized'")
+        _require(
+            self.exclusion in ("sequential", "vectorized"), "exclusion", self.exclusion, "'sequential' or 'vectorized'"
+        )
         _require(self.reward_mode in ("shaped", "zero"), "reward_mode", self.reward_mode, "'shaped' or 'zero'")
         side = self.arena_size - 2 * self.start_margin
         fraction = self.n_agents * math.pi * self.body_radius**2 / side**2
         _require(
-            fraction <= MAX_START_PACKING, "n_agents", self.n_agents,
+            fraction <= MAX_START_PACKING,
+            "n_agents",
+            self.n_agents,
             f"at most {int(MAX_START_PACKING * side**2 / (math.pi * max(self.body_radius, 1e-9) ** 2))} agents "
             f"for arena_size={self.arena_size} and body_radius={self.body_radius} (start packing fraction "
             f"{fraction:.2f} > {MAX_START_PACKING}); raise arena_size to keep the density",

@@ -331,9 +331,7 @@ def nearest_peers(
         return index, mask
     # Many links: group them by agent with a CSR conversion (a linear-time bucket
     # sort that leaves each row's peers in index order), then sort each short row.
-    rows = csr_matrix(
-        (np.arange(1, links + 1), (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n)
-    )
+    rows = csr_matrix((np.arange(1, links + 1), (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n))
     if not rows.has_sorted_indices:
         rows.sort_indices()
     counts = np.diff(rows.indptr)

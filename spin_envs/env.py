@@ -45,7 +45,9 @@ class SwarmEnv(ParallelEnv):
     def __init__(self, config: WorldConfig | None = None, render_mode: str | None = None, **overrides: Any) -> None:
         self.config = build_config(self.scenario.config_cls, config, overrides)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode={render_mode!r} is invalid: expected None or one of {self.metadata['render_modes']}")
+            raise ValueError(
+                f"render_mode={render_mode!r} is invalid: expected None or one of {self.metadata['render_modes']}"
+            )
         self.render_mode = render_mode
         cfg = self.config
         self.possible_agents = [f"agent_{i}" for i in range(cfg.n_agents)]
@@ -186,7 +188,8 @@ class SwarmEnv(ParallelEnv):
             # pass arbitrary option keys; a warning still catches a misspelling.
             warnings.warn(
                 f"ignoring unknown reset option(s) {unknown}: expected 'positions', 'velocities', 'targets'",
-                UserWarning, stacklevel=2,
+                UserWarning,
+                stacklevel=2,
             )
         self._positions = core.sample_start(rng, cfg)
         self._task = self.scenario.sample_task(rng, cfg)
@@ -294,20 +297,26 @@ class SwarmEnv(ParallelEnv):
     def _validated(self, a: NDArray[np.float64]) -> NDArray[np.float64]:
         n = self.config.n_agents
         if a.shape != (n, 5):
-            raise ValueError(f"actions have shape {a.shape}: expected ({n}, 5), one row [hold, left, right, down, up] per agent")
+            raise ValueError(
+                f"actions have shape {a.shape}: expected ({n}, 5), one row [hold, left, right, down, up] per agent"
+            )
         # Whole-array checks first: row-wise reductions cost more and are only needed to name the agent.
         if not np.isfinite(a).all():
             bad = ~np.isfinite(a).all(axis=1)
-            raise ValueError(f"action of agent_{int(np.argmax(bad))} contains NaN or inf: expected finite values in [0, 1]")
+            raise ValueError(
+                f"action of agent_{int(np.argmax(bad))} contains NaN or inf: expected finite values in [0, 1]"
+            )
         if a.min() < 0.0 or a.max() > 1.0:
             if self.config.strict_actions:
                 i = int(np.argmax(((a < 0.0) | (a > 1.0)).any(axis=1)))
-                raise ValueError(f"action of agent_{i} is {a[i].tolist()}: expected values in [0, 1] (strict_actions=True)")
+                raise ValueError(
+                    f"action of agent_{i} is {a[i].tolist()}: expected values in [0, 1] (strict_actions=True)"
+                )
             a = np.clip(a, 0.0, 1.0)
         return a
 
     def _obs_dict(self, obs: NDArray[np.float32]) -> dict[str, NDArray[np.float32]]:
-        return dict(zip(self.possible_agents, list(obs)))
+        return dict(zip(self.possible_agents, list(obs), strict=True))
 
     # ----------------------------------------------------------------- render
     def render(self) -> NDArray[np.uint8] | None:

@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
+
 from spin_envs.config import WorldConfig
 from spin_envs.core import _pairs_within
 

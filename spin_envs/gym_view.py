@@ -60,7 +60,7 @@ class CentralizedSwarmEnv(gymnasium.Env):
     def step(self, action: NDArray[np.floating]):
         if self._wrapped:
             agents = self._base.possible_agents
-            obs, rewards, _, truncs, _ = self.parallel_env.step(dict(zip(agents, np.asarray(action))))
+            obs, rewards, _, truncs, _ = self.parallel_env.step(dict(zip(agents, np.asarray(action), strict=True)))
             return self._stack(obs), float(rewards[agents[0]]), False, bool(truncs[agents[0]]), {}
         obs, reward, truncated = self._base.step_arrays(action)
         return obs.copy(), reward, False, truncated, {}

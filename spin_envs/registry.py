@@ -28,9 +28,15 @@ class EnvEntry:
 
 
 REGISTRY: dict[str, EnvEntry] = {
-    "spin/Tracking-v0": EnvEntry(TrackingEnv, "follow one target on an oscillatory path; metric: mean distance (lower is better)"),
-    "spin/Coverage-v0": EnvEntry(CoverageEnv, "disperse over the arena (the paper's Dispersion); metric: spatial entropy (higher is better)"),
-    "spin/MultiGoal-v0": EnvEntry(MultiGoalEnv, "split over 3 goals; metric: mean distance to the nearest goal (lower is better)"),
+    "spin/Tracking-v0": EnvEntry(
+        TrackingEnv, "follow one target on an oscillatory path; metric: mean distance (lower is better)"
+    ),
+    "spin/Coverage-v0": EnvEntry(
+        CoverageEnv, "disperse over the arena (the paper's Dispersion); metric: spatial entropy (higher is better)"
+    ),
+    "spin/MultiGoal-v0": EnvEntry(
+        MultiGoalEnv, "split over 3 goals; metric: mean distance to the nearest goal (lower is better)"
+    ),
 }
 
 #: Short scenario names (as used by policies and the leaderboard) to ids.
@@ -98,7 +104,9 @@ def register_all() -> None:
     """Register every id with PettingZoo's parallel registry and with Gymnasium."""
     for env_id in REGISTRY:
         if env_id not in pettingzoo.parallel_registry:
-            pettingzoo.register("parallel", env_id, entry_point=f"spin_envs.registry:_parallel_entry", kwargs={"env_id": env_id})
+            pettingzoo.register(
+                "parallel", env_id, entry_point="spin_envs.registry:_parallel_entry", kwargs={"env_id": env_id}
+            )
         if env_id not in gymnasium.registry:
             gymnasium.register(id=env_id, entry_point="spin_envs.registry:make_centralized", kwargs={"env_id": env_id})
 

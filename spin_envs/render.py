@@ -81,7 +81,9 @@ class Renderer:
         return alpha
 
     @staticmethod
-    def _blend(img: NDArray[np.float32], alpha: NDArray[np.float32], colour: NDArray[np.uint8], opacity: float = 1.0) -> None:
+    def _blend(
+        img: NDArray[np.float32], alpha: NDArray[np.float32], colour: NDArray[np.uint8], opacity: float = 1.0
+    ) -> None:
         a = (alpha * opacity)[..., None]
         img *= 1.0 - a
         img += a * colour.astype(np.float32)

@@ -66,7 +66,7 @@ class _ObservationStress(BaseParallelWrapper):
         out = self._transform(stacked)
         space = self._base._obs_space
         np.clip(out, space.low, space.high, out=out)
-        return dict(zip(agents, out))
+        return dict(zip(agents, out, strict=True))
 
     def seed_stress(self, seed: int) -> None:
         """Reseed this wrapper's generator only (the env's generator is untouched)."""

@@ -19,8 +19,8 @@ is that of ``P``. Constants are the paper's; each scenario has its own gains.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, fields
-from typing import Callable
 
 import numpy as np
 from scipy.spatial import cKDTree

@@ -63,7 +63,7 @@ class PolicyContext:
     agents: tuple[str, ...]
 
     @classmethod
-    def from_env(cls, env: Any) -> "PolicyContext":
+    def from_env(cls, env: Any) -> PolicyContext:
         """Read the context from a spin_envs env (parallel, wrapped or Gymnasium view)."""
         base = env.unwrapped
         if not hasattr(base, "scenario_name"):
@@ -163,7 +163,7 @@ def view_from_array(obs: NDArray[np.float64], ctx: PolicyContext) -> JointView:
 def to_action_dict(actions: NDArray[np.floating], ctx: PolicyContext) -> dict[str, NDArray[np.float32]]:
     """``(N, 5)`` actions → ``{agent: (5,) float32}``, clipped into ``[0, 1]``."""
     a = np.clip(np.asarray(actions, dtype=np.float32), 0.0, 1.0)
-    return dict(zip(ctx.agents, a))
+    return dict(zip(ctx.agents, a, strict=True))
 
 
 def distribution_to_action(p: FloatArray) -> FloatArray:
@@ -225,7 +225,7 @@ class BasePolicy:
         self._distribution: FloatArray | None = None
 
     @classmethod
-    def for_env(cls, env: Any, **overrides: Any) -> "BasePolicy":
+    def for_env(cls, env: Any, **overrides: Any) -> BasePolicy:
         """Build the policy for ``env``; ``overrides`` are config fields (an unknown one is an error)."""
         from dataclasses import fields
 

@@ -42,6 +42,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 from scipy.special import softmax
 
+from spin_policies.apf import radial_pair_sum
 from spin_policies.base import (
     BasePolicy,
     FloatArray,
@@ -51,13 +52,14 @@ from spin_policies.base import (
     control_to_distribution,
     distribution_to_action,
 )
-from spin_policies.apf import radial_pair_sum
 from spin_policies.targets import consensus, ring_offsets
 
 IntArray = NDArray[np.intp]
 
 
-def _check(owner: str, name: str, value: float, low: float = 0.0, high: float = math.inf, open_high: bool = False) -> None:
+def _check(
+    owner: str, name: str, value: float, low: float = 0.0, high: float = math.inf, open_high: bool = False
+) -> None:
     ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
     ok = ok and low <= value and (value < high if open_high else value <= high)
     if not ok:

@@ -80,7 +80,7 @@ def repulsion_mesh(x: FloatArray, length: float, near: float = 45.0, spacing: fl
     ]
     flat = [np.ravel_multi_index((i0[:, 0] + dx, i0[:, 1] + dy), shape) for _, dx, dy in corners]
     density = np.zeros(shape[0] * shape[1])
-    for (w, _, _), idx in zip(corners, flat):
+    for (w, _, _), idx in zip(corners, flat, strict=True):
         density += np.bincount(idx, w, density.size)
     density = density.reshape(shape)
     k = int(math.ceil(10.0 * length / spacing))
@@ -90,7 +90,7 @@ def repulsion_mesh(x: FloatArray, length: float, near: float = 45.0, spacing: fl
     w = w * _handover(d, near)
     for axis in range(2):
         field = fftconvolve(density, r[..., axis] * w, mode="same").ravel()
-        for (cw, _, _), idx in zip(corners, flat):
+        for (cw, _, _), idx in zip(corners, flat, strict=True):
             out[:, axis] += cw * field[idx]
     return out
 

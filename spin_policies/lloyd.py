@@ -56,7 +56,9 @@ ActionMap = Literal["direction", "proportional"]
 def _positive(name: str, value: float, allow_zero: bool = False) -> None:
     ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
     if not ok or value < 0 or (value == 0 and not allow_zero):
-        raise ValueError(f"LloydConfig.{name}={value!r} is invalid: expected a finite number {'>=' if allow_zero else '>'} 0")
+        raise ValueError(
+            f"LloydConfig.{name}={value!r} is invalid: expected a finite number {'>=' if allow_zero else '>'} 0"
+        )
 
 
 @dataclass(frozen=True)
@@ -92,7 +94,9 @@ class LloydConfig:
         if not isinstance(self.lattice, int) or isinstance(self.lattice, bool) or self.lattice < 2:
             raise ValueError(f"LloydConfig.lattice={self.lattice!r} is invalid: expected an integer >= 2")
         if self.action_map not in ("direction", "proportional"):
-            raise ValueError(f"LloydConfig.action_map={self.action_map!r} is invalid: expected 'direction' or 'proportional'")
+            raise ValueError(
+                f"LloydConfig.action_map={self.action_map!r} is invalid: expected 'direction' or 'proportional'"
+            )
 
 
 def lattice_points(arena_size: float, lattice: int) -> FloatArray:

@@ -21,7 +21,9 @@ class RandomConfig:
     seed: int | None = None
 
     def __post_init__(self) -> None:
-        if self.seed is not None and (not isinstance(self.seed, (int, np.integer)) or isinstance(self.seed, bool) or self.seed < 0):
+        if self.seed is not None and (
+            not isinstance(self.seed, (int, np.integer)) or isinstance(self.seed, bool) or self.seed < 0
+        ):
             raise ValueError(f"RandomConfig.seed={self.seed!r} is invalid: expected None or an integer >= 0")
 
 

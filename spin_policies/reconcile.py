@@ -92,9 +92,7 @@ def reconcile_batched(
     rc = _check_square("rho_cliques", rho_cliques)
     a = np.asarray(amplitudes, dtype=np.complex128)
     if rc.ndim != 4 or a.shape != (rc.shape[0], rc.shape[-1]):
-        raise ValueError(
-            f"rho_cliques must be (A, C, d, d) and amplitudes (A, d); got {rc.shape} and {a.shape}"
-        )
+        raise ValueError(f"rho_cliques must be (A, C, d, d) and amplitudes (A, d); got {rc.shape} and {a.shape}")
     n_agents, n_slots, d, _ = rc.shape
     valid = np.ones((n_agents, n_slots), bool) if mask is None else np.asarray(mask, dtype=bool)
     if valid.shape != (n_agents, n_slots):

@@ -13,16 +13,17 @@ so stages 6–7 return every agent's own ``|a⟩⟨a|`` and change nothing (test
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Literal, Mapping
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from spin_policies import tensor
-from spin_policies.fields import Method, repulsion
 from spin_policies.base import BasePolicy, FloatArray, JointView, direction_weights
+from spin_policies.fields import Method, repulsion
 from spin_policies.mapper import load_mapper
 from spin_policies.targets import ranked_anchor_goals, ring_slots_multigoal, tracking_ring
 from spin_policies.topology import Topology, build_topology
@@ -205,8 +206,11 @@ class SpinPolicy(BasePolicy):
         busy = np.flatnonzero(~settled)
         if len(busy):
             rho[busy] = tensor.reconcile_batched(
-                rho_cliques[busy], amplitudes[busy], mask[busy],
-                max_iter=self.config.reconcile_iters, tol=self.config.reconcile_tol,
+                rho_cliques[busy],
+                amplitudes[busy],
+                mask[busy],
+                max_iter=self.config.reconcile_iters,
+                tol=self.config.reconcile_tol,
             )
         return rho
 

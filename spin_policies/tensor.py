@@ -103,7 +103,7 @@ def _densities(cores: list[CArray]) -> tuple[CArray, NDArray[np.bool_]]:
     ends = np.cumsum(sizes).tolist()
     flat = np.concatenate([c.reshape(n_batch, -1) for c in cores], axis=1)
     mag = np.abs(flat)
-    starts = [e - n for n, e in zip(sizes, ends)]
+    starts = [e - n for n, e in zip(sizes, ends, strict=True)]
     with np.errstate(invalid="ignore", divide="ignore", over="ignore", under="ignore"):
         norms = np.sqrt(np.add.reduceat(mag * mag, starts, axis=1))  # (B, m)
         if not np.all((norms > 1e-150) & (norms < 1e150)):
@@ -113,7 +113,7 @@ def _densities(cores: list[CArray]) -> tuple[CArray, NDArray[np.bool_]]:
             norms = np.sqrt(np.add.reduceat(mag * mag, starts, axis=1)) * peak
         zero_norm = ~np.all(norms > 0, axis=1)  # also True for NaN: _finish then names the core
         flat /= np.repeat(np.where(norms > 0, norms, 1.0), sizes, axis=1)
-    cores = [flat[:, e - n : e].reshape(c.shape) for c, n, e in zip(cores, sizes, ends)]
+    cores = [flat[:, e - n : e].reshape(c.shape) for c, n, e in zip(cores, sizes, ends, strict=True)]
     conj = [c.conj() for c in cores]
     # Left sweep; env[b, a, a'] has ket index a, bra index a'. half[b, a', s, r] =
     # sum_a env[b, a, a'] core[b, a, s, r] is kept for the densities.

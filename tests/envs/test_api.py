@@ -56,7 +56,7 @@ def test_gymnasium_view_matches_parallel_env(env_id: str, stress: dict[str, floa
     for _ in range(5):
         act = rng.random((par.unwrapped.config.n_agents, 5)).astype(np.float32)
         obs_g, rew_g, term, trunc, _ = view.step(act)
-        obs_p, rew_p, _, _, _ = par.step(dict(zip(par.possible_agents, act)))
+        obs_p, rew_p, _, _, _ = par.step(dict(zip(par.possible_agents, act, strict=True)))
         np.testing.assert_array_equal(obs_g, np.stack([obs_p[a] for a in par.possible_agents]))
         assert rew_g == rew_p["agent_0"]
         assert term is False and trunc is False

@@ -159,7 +159,9 @@ def test_sweep_count_is_a_parameter() -> None:
 
 def reference_step_sequential(positions, velocities, actions, cfg: WorldConfig):
     """The prototype's step: steps 1–3, then pairs pushed one by one in index order."""
-    x, v = reference_step(positions, velocities, actions, WorldConfig(n_agents=1, arena_size=cfg.arena_size, exclusion_sweeps=0))
+    x, v = reference_step(
+        positions, velocities, actions, WorldConfig(n_agents=1, arena_size=cfg.arena_size, exclusion_sweeps=0)
+    )
     x, v = x.tolist(), v.tolist()
     gap, side = cfg.min_distance, cfg.arena_size
     for _ in range(cfg.exclusion_sweeps):
@@ -171,7 +173,10 @@ def reference_step_sequential(positions, velocities, actions, cfg: WorldConfig):
                 if 1e-9 < dist < gap - 1e-6:
                     half = 0.5 * (gap - dist) / dist
                     for k, sign in ((i, 1.0), (j, -1.0)):
-                        x[k] = [min(max(x[k][0] + sign * half * dx, 0.0), side), min(max(x[k][1] + sign * half * dy, 0.0), side)]
+                        x[k] = [
+                            min(max(x[k][0] + sign * half * dx, 0.0), side),
+                            min(max(x[k][1] + sign * half * dy, 0.0), side),
+                        ]
                         v[k] = [v[k][0] * cfg.push_velocity_factor, v[k][1] * cfg.push_velocity_factor]
                     pushed = True
         if not pushed:
@@ -179,7 +184,9 @@ def reference_step_sequential(positions, velocities, actions, cfg: WorldConfig):
     return np.array(x), np.array(v)
 
 
-@pytest.mark.parametrize(("n", "side", "sweeps"), [(2, 12.0, 3), (5, 15.0, 3), (12, 25.0, 3), (40, 40.0, 3), (40, 30.0, 8), (300, 160.0, 3)])
+@pytest.mark.parametrize(
+    ("n", "side", "sweeps"), [(2, 12.0, 3), (5, 15.0, 3), (12, 25.0, 3), (40, 40.0, 3), (40, 30.0, 8), (300, 160.0, 3)]
+)
 def test_sequential_exclusion_matches_the_double_loop(n: int, side: float, sweeps: int) -> None:
     """Crowded states push agents far within one sweep, so the wider-candidate redo runs too."""
     rng = np.random.default_rng(n + sweeps)
@@ -251,7 +258,9 @@ def test_env_fast_path_matches_the_pure_functions() -> None:
     seed=st.integers(0, 2**32 - 1),
     data=st.data(),
 )
-def test_invariants_after_a_step_from_a_valid_state(n: int, density: str, env_id: str, exclusion: str, seed: int, data) -> None:
+def test_invariants_after_a_step_from_a_valid_state(
+    n: int, density: str, env_id: str, exclusion: str, seed: int, data
+) -> None:
     side = DENSITY[density](n)
     env = spin_envs.make(env_id, n_agents=n, arena_size=side, exclusion=exclusion).unwrapped
     rng = np.random.default_rng(seed)

@@ -251,7 +251,7 @@ def test_reset_options_reproduce_a_state(env_id: str) -> None:
     np.testing.assert_array_equal(np.stack([obs[a] for a in clone.possible_agents]), obs_then)
     np.testing.assert_array_equal(clone.state()[:-1], state_then[:-1])  # the clock restarts at 0
     if env_id != "spin/Tracking-v0":  # static targets: the whole future is the same
-        for a, expect in zip(actions, future):
+        for a, expect in zip(actions, future, strict=True):
             np.testing.assert_array_equal(clone.step_arrays(a)[0], expect)
 
 

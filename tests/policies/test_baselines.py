@@ -209,7 +209,7 @@ def test_auction_matches_loop_reference(shape: tuple[int, int]) -> None:
 def brute_centroids(x: np.ndarray, points: np.ndarray, density: np.ndarray) -> np.ndarray:
     sums = np.zeros_like(x)
     mass = np.zeros(len(x))
-    for q, w in zip(points, density):
+    for q, w in zip(points, density, strict=True):
         i = min(range(len(x)), key=lambda k: (math.dist(q, x[k]), k))
         sums[i] += w * q
         mass[i] += w
@@ -220,7 +220,9 @@ def test_lloyd_centroids_match_brute_force() -> None:
     rng = np.random.default_rng(0)
     x = rng.uniform(0, 100, size=(8, 2))
     points = lattice_points(100.0, 24)
-    np.testing.assert_allclose(voronoi_centroids(x, points), brute_centroids(x, points, np.ones(len(points))), atol=1e-9)
+    np.testing.assert_allclose(
+        voronoi_centroids(x, points), brute_centroids(x, points, np.ones(len(points))), atol=1e-9
+    )
     targets = np.array([[30.0, 40.0], [70.0, 70.0]])
     log_density = gaussian_log_density(points, targets, 12.0)
     expected = brute_centroids(x, points, np.exp(log_density))

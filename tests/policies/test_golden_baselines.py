@@ -38,7 +38,9 @@ def test_actions_match_prototype(golden: dict[str, np.ndarray], name: str, scena
     targets, recorded = golden[f"{key}_targets"], golden[f"{key}_actions"]
     cfg = CONFIGS[scenario]
     n, m = positions.shape[1], targets.shape[1]
-    context = PolicyContext(scenario, n, m, cfg.k_max, cfg.arena_size, cfg.sense_radius, tuple(f"agent_{i}" for i in range(n)))
+    context = PolicyContext(
+        scenario, n, m, cfg.k_max, cfg.arena_size, cfg.sense_radius, tuple(f"agent_{i}" for i in range(n))
+    )
     policy = policy_class(name)(context)
     policy.reset(0)
     errors = np.empty(len(recorded))

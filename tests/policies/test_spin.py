@@ -92,7 +92,9 @@ def test_interference_rollout_differs_from_product(scenario: str) -> None:
     assert np.abs(finals["product"] - finals["interference"]).max() > 1e-3
 
 
-@pytest.mark.parametrize("scenario,n,coupling", list(itertools.product(SCENARIOS, [1, 10, 100], ["product", "interference"])))
+@pytest.mark.parametrize(
+    "scenario,n,coupling", list(itertools.product(SCENARIOS, [1, 10, 100], ["product", "interference"]))
+)
 def test_actions_in_space_and_deterministic(scenario: str, n: int, coupling: str) -> None:
     arena = 100.0 * max(1.0, np.sqrt(n / 10))
     runs = []
@@ -164,7 +166,7 @@ def test_topology_matches_networkx_reference(seed: int) -> None:
     n = 200 if seed % 2 else 40  # dense and KD-tree paths
     x = rng.uniform(0, 60 if n == 40 else 150, size=(n, 2))
     index, mask = knn_within(x, 15.0, 8)
-    keep = {(i, int(j)) for i in range(n) for j, m in zip(index[i], mask[i]) if m}
+    keep = {(i, int(j)) for i in range(n) for j, m in zip(index[i], mask[i], strict=True) if m}
     graph = nx.Graph()
     graph.add_nodes_from(range(n))
     graph.add_edges_from((i, j) for i, j in keep if (j, i) in keep)

@@ -71,7 +71,7 @@ def test_densities_are_density_matrices(m):
 def test_densities_ignore_core_scale():
     rng = np.random.default_rng(11)
     cores = random_cores(rng, 5, [3, 4, 2, 3])
-    scaled = [c * f for c, f in zip(cores, [1e-200, 3.0, 1e200, 0.5j, 7.0])]
+    scaled = [c * f for c, f in zip(cores, [1e-200, 3.0, 1e200, 0.5j, 7.0], strict=True)]
     np.testing.assert_allclose(tn.mps_one_site_densities(scaled), tn.mps_one_site_densities(cores), atol=1e-12)
 
 
@@ -136,7 +136,7 @@ def test_product_cores_batched_equals_unbatched():
     a = random_amplitudes(np.random.default_rng(2), 3, 4, PHYS_DIM)
     batched = tn.product_cores_batched(a)
     for b in range(3):
-        for got, want in zip(batched, tn.product_cores(a[b])):
+        for got, want in zip(batched, tn.product_cores(a[b]), strict=True):
             np.testing.assert_array_equal(got[b], want)
 
 
@@ -242,7 +242,7 @@ def test_pairwise_phase_coupling_and_product_limit():
     truncated = tn.pairwise_coupling_cores(psi, w, max_bond=2)
     assert max(c.shape[2] for c in truncated) == 2
     batched = tn.pairwise_coupling_cores_batched(np.stack([psi, psi]), w)
-    for got, want in zip(batched, cores):
+    for got, want in zip(batched, cores, strict=True):
         np.testing.assert_allclose(got[1], want, atol=1e-14)
     with pytest.raises(ValueError, match="coupling must"):
         tn.pairwise_coupling_cores(psi, np.ones((2, PHYS_DIM, PHYS_DIM)))

@@ -28,7 +28,7 @@ def test_matches_swarm_env_step_for_step():
     td = env.reset()
     ref_obs = [r.reset_arrays(seed=1000 + k) for k, r in enumerate(refs)]
     rng = np.random.default_rng(0)
-    for step in range(6):
+    for _step in range(6):
         np.testing.assert_array_equal(td["agents", "observation"].numpy(), np.stack(ref_obs))
         np.testing.assert_array_equal(td["state"].numpy(), np.stack([r.state() for r in refs]))
         action = rng.uniform(0, 1, size=(2, env.n_agents, 5)).astype(np.float32)

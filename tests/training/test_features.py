@@ -84,4 +84,7 @@ def test_feature_run_trains_and_loads_as_a_policy(tmp_path) -> None:
     actions = policy.act(obs)
     assert all(env.action_space(a).contains(v) for a, v in actions.items())
     # Old checkpoints without the field load with the default (no extra inputs).
-    assert TrainConfig.from_dict({k: v for k, v in cfg.to_dict().items() if k != "actor_features"}).actor_features == "none"
+    assert (
+        TrainConfig.from_dict({k: v for k, v in cfg.to_dict().items() if k != "actor_features"}).actor_features
+        == "none"
+    )

@@ -82,9 +82,25 @@ def test_cli_runs_and_exports(tmp_path, capsys):
     from mappo_training.cli import main
 
     export = tmp_path / "policy.pt"
-    args = ["--scenario", "tracking", "--frames", "240", "--out", str(tmp_path / "run"), "--no-progress",
-            "--export", str(export), "--set", "n_envs=2", "--set", "minibatch_frames=120", "--set", "ppo_epochs=1",
-            "--set", "eval_seeds=(100,)"]
+    args = [
+        "--scenario",
+        "tracking",
+        "--frames",
+        "240",
+        "--out",
+        str(tmp_path / "run"),
+        "--no-progress",
+        "--export",
+        str(export),
+        "--set",
+        "n_envs=2",
+        "--set",
+        "minibatch_frames=120",
+        "--set",
+        "ppo_epochs=1",
+        "--set",
+        "eval_seeds=(100,)",
+    ]
     assert main(args) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["iteration"] == 1
     assert load_checkpoint(export)["kind"] == "policy"
