@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from spin_envs import core
+from spin_envs.scenarios.base import Scenario
 
 BACKGROUND = np.array([250, 250, 247], np.uint8)
 AGENT = np.array([31, 119, 180], np.uint8)
@@ -88,8 +89,10 @@ class Renderer:
         img *= 1.0 - a
         img += a * colour.astype(np.float32)
 
-    def frame(self, positions: NDArray[np.float64], targets: NDArray[np.float64], scenario: str) -> NDArray[np.uint8]:
-        """Render one frame ``(size, size, 3)`` uint8.
+    def frame(
+        self, positions: NDArray[np.float64], targets: NDArray[np.float64], scenario: Scenario
+    ) -> NDArray[np.uint8]:
+        """Render one frame ``(size, size, 3)`` uint8; the targets' colour follows ``scenario.target_kind``.
 
         Layers, bottom to top: sensing links (pairs in which one agent has the other in
         its observation's peer slots),
@@ -100,13 +103,14 @@ class Renderer:
         img[:] = BACKGROUND
         scale = (self.size - 1) / self.arena_size
         px = self._pixels(positions)
-        index, mask = core.nearest_peers(positions, self.sense_radius, self.k_max)
+        index, mask = core.nearest_peers(positions, self.sense_radius, self.k_max, self.arena_size)
         i, k = np.nonzero(mask)
         j = index[i, k]
         # A link for every pair in which at least one agent senses the other, drawn once.
         links = np.unique(np.stack([np.minimum(i, j), np.maximum(i, j)], axis=1), axis=0)
         self._blend(img, self._lines(px[links[:, 0]], px[links[:, 1]]), LINK)
-        colour = ANCHOR if scenario == "coverage" else TARGET
+        # Anchors of a coverage task are reference points, not places to go: drawn apart.
+        colour = ANCHOR if scenario.target_kind == "anchor" else TARGET
         tpx = self._pixels(targets)
         target_r = max(1.2 * self.body_radius * scale, 2.5)
         self._blend(img, self._coverage(tpx, target_r, None), colour, 0.45)

@@ -5,37 +5,43 @@ own velocity, the relative target positions and the relative positions of the
 peer slots that hold a peer. Padding of empty peer slots and the peer mask are left
 alone. Spaces and the agent set are unchanged; noisy values are clipped into the
 observation space (whose coordinate bounds are ``±2L``, so this binds only for
-noise far beyond the paper's σ ≤ 4). Each wrapper draws from its own generator,
-seeded from the seed passed to ``reset`` (with a wrapper-specific spawn key), so
-a seeded run is reproducible and the env's own generator is not consumed.
+noise far beyond the paper's σ ≤ 4).
+
+Each wrapper draws from its own stream, keyed from the seed passed to ``reset`` (with a
+wrapper-specific spawn key) and counted per observation, so a seeded run is reproducible,
+the env's own generator is not consumed, and copy ``e`` of ``spin_envs.make_vec(...,
+noise_sigma=σ)`` seeded with ``s`` sees exactly what this wrapper shows after
+``reset(seed=s + e)``: both call the same kernel
+(:func:`spin_envs.kernels.stress_observations`).
 """
 
 from __future__ import annotations
 
-from typing import Any
+import math
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from spin_envs.env import SwarmEnv
+from spin_envs.world import Stress, apply_stress
 
 
 class _ObservationStress(BaseParallelWrapper):
-    """Common machinery: seeding, the coordinate mask and the per-step transform."""
+    """Common machinery: the stream key and counter, and the per-observation transform."""
 
-    _spawn_key: int = 0
+    kind: ClassVar[str]
 
-    def __init__(self, env: Any) -> None:
+    def __init__(self, env: Any, level: float) -> None:
         super().__init__(env)
         base = env.unwrapped
         if not isinstance(base, SwarmEnv):
             raise TypeError(f"{type(self).__name__} wraps spin_envs environments, got {type(base).__name__}")
         self._base: SwarmEnv = base
-        self._rng: np.random.Generator | None = None
-        layout = base.layout
-        self._peer_slice = layout["peers"]
-        self._mask_slice = layout["peer_mask"]
+        self.stress = Stress(self.kind, float(level))
+        self._key: np.uint64 | None = None
+        self._counter = 0
 
     @property
     def max_cycles(self) -> int:
@@ -48,35 +54,28 @@ class _ObservationStress(BaseParallelWrapper):
     def state(self) -> NDArray[np.float32]:
         return self.env.state()
 
-    def _coordinate_mask(self, obs: NDArray[np.float32]) -> NDArray[np.bool_]:
-        """``(N, obs_dim)`` True on the entries this wrapper may alter."""
-        mask = np.ones(obs.shape, dtype=bool)
-        mask[:, self._mask_slice] = False
-        mask[:, self._peer_slice] = np.repeat(obs[:, self._mask_slice] > 0.5, 2, axis=1)
-        return mask
-
-    def _transform(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
-        raise NotImplementedError
-
     def _apply(self, observations: dict[str, NDArray[np.float32]]) -> dict[str, NDArray[np.float32]]:
         if not observations:
             return observations
+        if self._key is None:
+            self.seed_stress(None)
         agents = list(observations)
-        stacked = np.stack([observations[a] for a in agents])
-        out = self._transform(stacked)
-        space = self._base._obs_space
-        np.clip(out, space.low, space.high, out=out)
-        return dict(zip(agents, out, strict=True))
+        stacked = np.stack([observations[a] for a in agents])[None]
+        keys = np.array([self._key], np.uint64)
+        counters = np.array([self._counter], np.uint64)
+        world = self._base.world
+        apply_stress(stacked, self.stress, keys, counters, world.layout, world.obs_low, world.obs_high)
+        self._counter += 1
+        return dict(zip(agents, stacked[0], strict=True))
 
-    def seed_stress(self, seed: int) -> None:
-        """Reseed this wrapper's generator only (the env's generator is untouched)."""
-        self._rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(self._spawn_key,)))
+    def seed_stress(self, seed: int | None) -> None:
+        """Rekey this wrapper's stream only (the env's generator is untouched); ``None`` draws a fresh key."""
+        self._key = self.stress.stream_key(seed)
+        self._counter = 0
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
         if seed is not None:
             self.seed_stress(seed)
-        elif self._rng is None:
-            self._rng = np.random.default_rng()
         obs, infos = self.env.reset(seed=seed, options=options)
         return self._apply(obs), infos
 
@@ -93,17 +92,13 @@ class GaussianObservationNoise(_ObservationStress):
         sigma: Noise standard deviation in arena units, ``>= 0``.
     """
 
-    _spawn_key = 1
+    kind = "noise"
 
     def __init__(self, env: Any, sigma: float) -> None:
-        if not np.isfinite(sigma) or sigma < 0:
+        if not isinstance(sigma, (int, float, np.number)) or not math.isfinite(sigma) or sigma < 0:
             raise ValueError(f"sigma={sigma!r} is invalid: expected a finite number >= 0")
-        super().__init__(env)
+        super().__init__(env, sigma)
         self.sigma = float(sigma)
-
-    def _transform(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
-        noise = self._rng.normal(0.0, self.sigma, size=obs.shape) * self._coordinate_mask(obs)
-        return (obs + noise).astype(np.float32)
 
 
 class CoordinateDropout(_ObservationStress):
@@ -114,14 +109,31 @@ class CoordinateDropout(_ObservationStress):
         rate: Drop probability in ``[0, 1]``.
     """
 
-    _spawn_key = 2
+    kind = "dropout"
 
     def __init__(self, env: Any, rate: float) -> None:
-        if not np.isfinite(rate) or not 0.0 <= rate <= 1.0:
+        if not isinstance(rate, (int, float, np.number)) or not math.isfinite(rate) or not 0.0 <= rate <= 1.0:
             raise ValueError(f"rate={rate!r} is invalid: expected a number in [0, 1]")
-        super().__init__(env)
+        super().__init__(env, rate)
         self.rate = float(rate)
 
-    def _transform(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
-        drop = (self._rng.random(obs.shape) < self.rate) & self._coordinate_mask(obs)
-        return np.where(drop, np.float32(0.0), obs).astype(np.float32)
+
+def stress_layers(noise_sigma: float = 0.0, dropout_rate: float = 0.0) -> tuple[Stress, ...]:
+    """The stress layers of ``make(..., noise_sigma=, dropout_rate=)``, noise first, validated.
+
+    Raises:
+        ValueError: naming the option, for NaN, inf, negative values or a rate above 1.
+    """
+    for name, value in (("noise_sigma", noise_sigma), ("dropout_rate", dropout_rate)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not math.isfinite(value):
+            raise ValueError(f"{name}={value!r} is invalid: expected a finite number >= 0")
+        if value < 0:
+            raise ValueError(f"{name}={value!r} is invalid: expected a number >= 0")
+    if dropout_rate > 1:
+        raise ValueError(f"dropout_rate={dropout_rate!r} is invalid: expected a rate in [0, 1]")
+    layers = []
+    if noise_sigma > 0:
+        layers.append(Stress("noise", float(noise_sigma)))
+    if dropout_rate > 0:
+        layers.append(Stress("dropout", float(dropout_rate)))
+    return tuple(layers)

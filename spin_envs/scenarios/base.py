@@ -1,13 +1,23 @@
-"""The scenario interface: what differs between Tracking, Coverage and MultiGoal.
+"""The scenario interface: everything that differs between Tracking, Coverage and MultiGoal.
 
-A scenario is a small stateless object in the VMAS manner: it samples a task (the
-targets and any path parameters) from the env's generator, says where the targets
-are at step ``t``, and computes the shaped team reward from the true state.
+A scenario is a small stateless object in the VMAS manner. It owns every fact of its task:
+how targets are laid out and move, the shaped team reward and each agent's share of it,
+the primary task metric with its name, direction, label and units, the lattice that Lloyd
+and the Coverage reward use, and the points a goal-seeking controller heads for. The world
+core, the evaluator, the tables, the trainer and the policies ask the scenario instead of
+comparing names, so a new scenario is one class (see docs/envs.md, "writing your own
+scenario") registered with :func:`spin_envs.register`.
+
+Every array method works on ``E`` copies at once: positions ``(E, N, 2)``, targets
+``(E, M, 2)``; it returns ``(E,)`` per-copy values (``(E, N)`` for per-agent ones).
+Per-copy sampling (:meth:`Scenario.sample_task`) draws from that copy's own generator, so
+copy ``e`` of a batched world is exactly the single env with the matching seed.
 """
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from dataclasses import dataclass
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -15,48 +25,180 @@ from numpy.typing import NDArray
 from spin_envs.config import WorldConfig
 
 FloatArray = NDArray[np.float64]
+Task = dict[str, Any]
+
+
+@dataclass(frozen=True)
+class MetricInfo:
+    """What a scenario's primary task metric is, for tables, figures and selection.
+
+    Attributes:
+        key: Machine name of the metric (``"mean_distance"``, ``"spatial_entropy"`` …).
+        label: Display label of the scenario in tables and figures (the paper's names:
+            ``"Tracking"``, ``"Dispersion"``, ``"Multi-Goal"``).
+        description: Display name of the metric (``"mean target distance"``).
+        direction: ``"min"`` if lower is better, ``"max"`` if higher is better.
+        units: Units of the metric (``"arena units"`` or ``""`` for a pure number).
+        column: Header of the metric's column in compact tables such as the paper's
+            Table 2 (``"Track dist."``, ``"Disp. ent."``); ``""`` takes ``label``.
+        short: Machine short name of the metric in column keys (``"dist"``, as in the
+            paper's ``track_dist_mean``); ``""`` takes ``key``.
+        of_distances: True if the metric is the mean over agents of
+            :meth:`Scenario.task_distances`, so that their P90 and MAD describe its spread
+            (the paper's Table 2 reports them beside it).
+    """
+
+    key: str
+    label: str
+    description: str
+    direction: Literal["min", "max"]
+    units: str = ""
+    column: str = ""
+    short: str = ""
+    of_distances: bool = False
+
+    @property
+    def higher_is_better(self) -> bool:
+        """True when the metric improves upwards."""
+        return self.direction == "max"
+
+    @property
+    def arrow(self) -> str:
+        """``"↓"`` (lower is better) or ``"↑"``."""
+        return "↑" if self.higher_is_better else "↓"
+
+    def improvement(self, initial: float, final: float) -> float:
+        """``initial − final`` when lower is better, ``final − initial`` otherwise (positive = better)."""
+        return float(final - initial) if self.higher_is_better else float(initial - final)
 
 
 class Scenario:
-    """Base class of the three scenarios.
+    """Base class of every scenario.
 
     Attributes:
-        name: Short name used by metrics and policies (``"tracking"`` …).
+        name: Short name used by policies, results and the CLI (``"tracking"`` …).
         config_cls: The scenario's frozen config dataclass.
+        metric: Description of the primary task metric.
+        target_kind: What the targets are, for renderers and controllers: ``"target"``
+            (points to follow), ``"goal"`` (points to split over) or ``"anchor"``
+            (reference points of a coverage task).
+        column_prefix: Machine prefix of the scenario's columns in tables and in the
+            paper's data (``"track"``: ``track_dist_mean``, ``Track P90``); ``""`` takes ``name``.
     """
 
     name: ClassVar[str]
     config_cls: ClassVar[type[WorldConfig]]
+    metric: ClassVar[MetricInfo]
+    target_kind: ClassVar[Literal["target", "goal", "anchor"]] = "target"
+    column_prefix: ClassVar[str] = ""
 
+    # ------------------------------------------------------------- task
     def n_targets(self, cfg: WorldConfig) -> int:
         """Number of target points ``M`` in observations and ``state()``."""
         raise NotImplementedError
 
-    def sample_task(self, rng: np.random.Generator, cfg: WorldConfig) -> dict[str, Any]:
-        """Draw the episode's task parameters from the env's generator."""
+    def sample_task(self, rng: np.random.Generator, cfg: WorldConfig) -> Task:
+        """Draw one copy's task parameters from that copy's generator.
+
+        Returns:
+            A dict of NumPy arrays or floats, the same keys and shapes for every draw.
+            A static scenario returns ``{"targets": (M, 2)}``.
+        """
         raise NotImplementedError
 
-    def task_from_targets(self, targets: FloatArray, task: dict[str, Any], cfg: WorldConfig) -> dict[str, Any]:
-        """A task whose targets at ``t = 0`` are ``targets`` ``(M, 2)`` (used by ``reset`` options)."""
+    def task_from_targets(self, targets: FloatArray, task: Task, cfg: WorldConfig) -> Task:
+        """A task whose targets at ``t = 0`` are ``targets`` ``(M, 2)`` (``reset`` options)."""
         return {**task, "targets": np.array(targets, dtype=np.float64)}
 
-    def targets_at(self, task: dict[str, Any], t: int, cfg: WorldConfig) -> FloatArray:
-        """Target points ``(M, 2)`` at step ``t`` (static by default)."""
+    def targets_at(self, task: Task, t: NDArray[np.int64], cfg: WorldConfig) -> FloatArray:
+        """Target points ``(E, M, 2)`` at steps ``t`` ``(E,)``, for ``E`` stacked tasks.
+
+        Args:
+            task: Each entry of :meth:`sample_task` stacked along a new leading axis ``E``.
+            t: Step of each copy.
+        """
         return task["targets"]
 
-    def task_metric(self, positions: FloatArray, targets: FloatArray, cfg: WorldConfig) -> float:
-        """The primary metric of SPEC §3 on the true state."""
+    # ----------------------------------------------------------- scoring
+    def task_metric(self, positions: FloatArray, targets: FloatArray, cfg: WorldConfig) -> FloatArray:
+        """The primary task metric ``(E,)`` of each copy's true state (see :attr:`metric`)."""
         raise NotImplementedError
 
-    def reward(self, positions: FloatArray, targets: FloatArray, cfg: WorldConfig) -> float:
-        """Shaped team reward, shared by every agent (see the scenario docstring)."""
+    def task_distances(self, positions: FloatArray, targets: FloatArray, cfg: WorldConfig) -> FloatArray:
+        """Per-agent distance ``(E, N)`` to the nearest target point (for P90/MAD-style summaries)."""
+        return nearest_distances(positions, targets)
+
+    def reward(self, positions: FloatArray, targets: FloatArray, cfg: WorldConfig) -> FloatArray:
+        """Shaped team reward ``(E,)``, shared by every agent (see the scenario docstring)."""
         raise NotImplementedError
+
+    def agent_credit(
+        self, positions: FloatArray, targets: FloatArray, team_reward: FloatArray, cfg: WorldConfig
+    ) -> FloatArray:
+        """Each agent's share ``(E, N)`` of the team reward ``(E,)``, for per-agent credit in training.
+
+        The default credits agent ``i`` with ``R + (D − d_i) / (10·s)``, ``d_i`` its distance
+        to its nearest target and ``D`` their mean: the mean over agents is exactly ``R``.
+        """
+        d = self.task_distances(positions, targets, cfg)
+        return team_reward[:, None] + (d.mean(axis=1, keepdims=True) - d) / (10.0 * cfg.scale)
+
+    # -------------------------------------------------------- controllers
+    def lattice(self, cfg: WorldConfig, points_per_axis: int | None = None) -> FloatArray:
+        """Arena lattice ``(P², 2)`` of ``linspace(0, L, P)`` per axis, x-major.
+
+        Args:
+            cfg: World configuration.
+            points_per_axis: ``P``; ``None`` takes the scenario's own lattice
+                (:attr:`~spin_envs.config.CoverageConfig.lloyd_lattice` where it has one, else 16).
+        """
+        p = int(points_per_axis if points_per_axis is not None else getattr(cfg, "lloyd_lattice", 16))
+        return arena_lattice(cfg.arena_size, p)
+
+    def goal_points(self, targets: FloatArray, cfg: WorldConfig) -> FloatArray:
+        """Points a goal-seeking controller should head for; the targets by default.
+
+        Args:
+            targets: ``(..., M, 2)`` target points; controllers pass each agent's own
+                estimates ``(N, M, 2)``, so an override must keep the leading axes.
+            cfg: World configuration.
+
+        Returns:
+            ``(..., G, 2)`` goal points with the same leading shape.
+        """
+        return targets
+
+
+def arena_lattice(arena_size: float, points_per_axis: int) -> FloatArray:
+    """``(P², 2)`` points of ``linspace(0, L, P)`` per axis, x-major (point ``i·P + j`` is ``(x_i, y_j)``).
+
+    Raises:
+        ValueError: if ``points_per_axis < 2``.
+    """
+    if isinstance(points_per_axis, bool) or int(points_per_axis) != points_per_axis or points_per_axis < 2:
+        raise ValueError(f"points_per_axis={points_per_axis!r} is invalid: expected an integer >= 2")
+    axis = np.linspace(0.0, float(arena_size), int(points_per_axis))
+    xx, yy = np.meshgrid(axis, axis, indexing="ij")
+    return np.column_stack([xx.ravel(), yy.ravel()])
 
 
 def nearest_distances(positions: FloatArray, points: FloatArray) -> FloatArray:
-    """Distance ``(N,)`` from each position to its nearest point of ``points`` ``(M, 2)``."""
-    diff = positions[:, None, :] - points[None, :, :]
-    return np.sqrt(np.einsum("nmk,nmk->nm", diff, diff)).min(axis=1)
+    """Distance from each position to its nearest point.
+
+    Args:
+        positions: ``(..., N, 2)``.
+        points: ``(..., M, 2)`` with the same leading shape.
+
+    Returns:
+        ``(..., N)`` distances.
+    """
+    diff = positions[..., :, None, :] - points[..., None, :, :]
+    return np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1]).min(axis=-1)
+
+
+def stack_tasks(tasks: list[Task]) -> Task:
+    """Stack per-copy tasks (same keys) into one task with a leading ``E`` axis per entry."""
+    return {key: np.stack([np.asarray(t[key]) for t in tasks]) for key in tasks[0]}
 
 
 #: The parts of each env's docstring page that all scenarios share.
@@ -74,7 +216,8 @@ COMMON_DOC = """
 
     ## Starting State
     Rejection sampling, uniform in ``[2, L − 2]²``, centre distance ≥ 4, velocities 0;
-    or a given state through ``reset(options={"positions", "velocities", "targets"})``.
+    or a given state through ``reset(options={"positions", "velocities", "targets",
+    "target_path"})``.
 
     ## Episode End
     No termination; every agent is truncated after ``max_cycles`` (120) steps.

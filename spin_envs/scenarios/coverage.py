@@ -2,42 +2,64 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
-from scipy.spatial import cKDTree
 
 from spin_envs.config import CoverageConfig
 from spin_envs.env import SwarmEnv
-from spin_envs.scenarios.base import COMMON_DOC, FloatArray, Scenario
+from spin_envs.kernels import nearest_two
+from spin_envs.scenarios.base import COMMON_DOC, FloatArray, MetricInfo, Scenario, Task
+
+#: Cells per axis of the occupancy histogram behind the spatial entropy.
+ENTROPY_BINS = 10
 
 
-def occupancy_entropy(positions: FloatArray, arena_size: float, bins: int = 10) -> float:
-    """Entropy of the ``bins × bins`` occupancy histogram divided by ``ln(bins²)``."""
-    cell = np.clip((positions / arena_size * bins).astype(np.int64), 0, bins - 1)
-    counts = np.bincount(cell[:, 0] * bins + cell[:, 1], minlength=bins * bins)
-    p = counts[counts > 0] / len(positions)
-    return float(-(p * np.log(p)).sum() / np.log(bins * bins))
+def spatial_entropy(positions: FloatArray, arena_size: float, bins: int = ENTROPY_BINS) -> FloatArray:
+    """Normalised Shannon entropy ``(E,)`` of each copy's occupancy histogram.
+
+    The arena is cut into ``bins × bins`` equal cells; agent ``i`` lies in cell
+    ``floor(x_i · bins / L)`` per axis, clipped to ``[0, bins − 1]`` so that agents on the far
+    wall go in the last cell. The entropy (nats) is divided by ``ln(bins²)``, so ``N`` agents
+    score at most ``ln(min(N, bins²)) / ln(bins²)``.
+
+    Args:
+        positions: ``(E, N, 2)``.
+        arena_size: Side ``L`` of the arena.
+        bins: Cells per axis.
+    """
+    e, n = positions.shape[0], positions.shape[1]
+    cell = np.clip(np.floor(positions * (bins / arena_size)).astype(np.int64), 0, bins - 1)
+    flat = cell[..., 0] * bins + cell[..., 1] + (bins * bins) * np.arange(e)[:, None]
+    counts = np.bincount(flat.ravel(), minlength=e * bins * bins).reshape(e, bins * bins).astype(np.float64)
+    # H = ln N − Σ (c/N) ln c: exact for the two extremes (ln c = 0 when every agent has its
+    # own cell; c/N = 1 when all share one), where −Σ p ln p would be off by rounding.
+    safe = np.where(counts > 0, counts, 1.0)
+    entropy = np.log(n) - np.sum((counts / n) * np.log(safe), axis=1)
+    return np.maximum(entropy, 0.0) / np.log(bins * bins)
 
 
 class Coverage(Scenario):
     """9 anchors at the centres of the 3×3 cells tiling ``[14, 86]²`` (26, 50, 74 per axis),
     in random order, each jittered by ``U[−6, 6]²``.
 
-    The primary metric is the spatial entropy of SPEC §4. Shaped reward:
-    ``−√H_t / (10·s)`` with ``H_t`` the Lloyd coverage cost (mean squared distance from
-    a ``16×16`` lattice of arena points to the nearest agent), ``s = L/100``; shared by
-    every agent. The entropy saturates at ``ln N / ln 100`` and is flat almost
-    everywhere, so it is a poor learning signal; ``H`` is smooth and has the same goal.
+    The primary metric is the spatial entropy of the agents' 10×10 occupancy histogram,
+    normalised by ``ln 100`` (higher is better). Shaped reward: ``−√H_t / (10·s)`` with
+    ``H_t`` the Lloyd coverage cost (mean squared distance from a ``16×16`` lattice of arena
+    points to the nearest agent), ``s = L/100``; shared by every agent. The entropy
+    saturates at ``ln N / ln 100`` and is flat almost everywhere, so it is a poor learning
+    signal; ``H`` is smooth and has the same goal. Per-agent credit is the difference
+    reward ``R − R_{−i} ≥ 0`` (the coverage that only agent ``i`` provides).
     """
 
     name = "coverage"
     config_cls = CoverageConfig
+    metric = MetricInfo("spatial_entropy", "Dispersion", "spatial entropy", "max", column="Disp. ent.", short="entropy")
+    target_kind = "anchor"
+    column_prefix = "cover"
 
     def n_targets(self, cfg: CoverageConfig) -> int:
         return 9
 
-    def sample_task(self, rng: np.random.Generator, cfg: CoverageConfig) -> dict[str, Any]:
+    def sample_task(self, rng: np.random.Generator, cfg: CoverageConfig) -> Task:
         s = cfg.scale
         # Cell centres (26, 50, 74 for the default grid), in random order, as in the
         # prototype's recorded traces.
@@ -46,14 +68,31 @@ class Coverage(Scenario):
         order = rng.permutation(9)
         return {"targets": cells[order] + rng.uniform(-cfg.jitter * s, cfg.jitter * s, size=(9, 2))}
 
-    def task_metric(self, positions: FloatArray, targets: FloatArray, cfg: CoverageConfig) -> float:
-        return occupancy_entropy(positions, cfg.arena_size)
+    def task_metric(self, positions: FloatArray, targets: FloatArray, cfg: CoverageConfig) -> FloatArray:
+        return spatial_entropy(positions, cfg.arena_size)
 
-    def reward(self, positions: FloatArray, targets: FloatArray, cfg: CoverageConfig) -> float:
-        axis = np.linspace(0.0, cfg.arena_size, cfg.lloyd_lattice)
-        lattice = np.stack(np.meshgrid(axis, axis, indexing="ij"), axis=-1).reshape(-1, 2)
-        dist, _ = cKDTree(positions).query(lattice, k=1)
-        return -float(np.sqrt(np.mean(dist**2))) / (10.0 * cfg.scale)
+    def lloyd_cost(self, positions: FloatArray, cfg: CoverageConfig) -> FloatArray:
+        """Lloyd coverage cost ``H`` ``(E,)``: mean squared lattice-to-nearest-agent distance."""
+        first, _, _ = nearest_two(self.lattice(cfg), positions)
+        return first.mean(axis=1)
+
+    def reward(self, positions: FloatArray, targets: FloatArray, cfg: CoverageConfig) -> FloatArray:
+        return -np.sqrt(self.lloyd_cost(positions, cfg)) / (10.0 * cfg.scale)
+
+    def agent_credit(
+        self, positions: FloatArray, targets: FloatArray, team_reward: FloatArray, cfg: CoverageConfig
+    ) -> FloatArray:
+        e, n = positions.shape[0], positions.shape[1]
+        if n < 2:
+            return np.repeat(team_reward[:, None], n, axis=1)
+        lattice = self.lattice(cfg)
+        first, second, owner = nearest_two(lattice, positions)
+        h = first.mean(axis=1)
+        # Without agent i, its lattice points fall to their second-nearest agent.
+        flat = owner + n * np.arange(e)[:, None]
+        gain = np.bincount(flat.ravel(), weights=(second - first).ravel(), minlength=e * n).reshape(e, n)
+        h_without = h[:, None] + gain / len(lattice)
+        return (np.sqrt(h_without) - np.sqrt(h)[:, None]) / (10.0 * cfg.scale)  # R − R_{−i} >= 0
 
 
 class CoverageEnv(SwarmEnv):

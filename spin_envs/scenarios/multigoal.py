@@ -2,32 +2,57 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from spin_envs.config import MultiGoalConfig
 from spin_envs.env import SwarmEnv
-from spin_envs.scenarios.base import COMMON_DOC, FloatArray, Scenario, nearest_distances
+from spin_envs.scenarios.base import COMMON_DOC, FloatArray, MetricInfo, Scenario, Task, nearest_distances
+
+
+def goal_counts(positions: FloatArray, goals: FloatArray) -> np.ndarray:
+    """Head-count ``(E, M)`` of the agents whose nearest goal is each goal (ties to the lower goal index).
+
+    Args:
+        positions: ``(E, N, 2)``.
+        goals: ``(E, M, 2)``.
+    """
+    diff = positions[:, :, None, :] - goals[:, None, :, :]
+    nearest = (diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1]).argmin(axis=2)  # (E, N)
+    e, m = goals.shape[0], goals.shape[1]
+    flat = nearest + m * np.arange(e)[:, None]
+    return np.bincount(flat.ravel(), minlength=e * m).reshape(e, m)
 
 
 class MultiGoal(Scenario):
     """3 goals at the centres of 3 of the 4 cells of a 2×2 grid tiling ``[16, 84]²`` (33 and 67
     per axis), chosen at random and in random order, each jittered by ``U[−5, 5]²``.
 
-    Shaped reward: ``−(D_t + 5·imbalance_t) / (10·s)``: ``D_t`` is the mean distance of
-    the agents to their nearest goal, ``imbalance_t`` the mean absolute deviation of
-    the goal head-counts from ``N/M`` divided by ``N/M`` (so that a swarm that piles
-    onto one goal is not rewarded), ``s = L/100``; shared by every agent.
+    The primary metric is the mean distance of the agents to their nearest goal (lower is
+    better). Shaped reward: ``−(D_t + 5·imbalance_t) / (10·s)``: ``D_t`` is that distance,
+    ``imbalance_t`` the mean absolute deviation of the goal head-counts from ``N/M`` divided
+    by ``N/M`` (so that a swarm that piles onto one goal is not rewarded), ``s = L/100``;
+    shared by every agent.
     """
 
     name = "multi_goal"
     config_cls = MultiGoalConfig
+    metric = MetricInfo(
+        "mean_goal_distance",
+        "Multi-Goal",
+        "mean nearest-goal distance",
+        "min",
+        "arena units",
+        column="Multi dist.",
+        short="dist",
+        of_distances=True,
+    )
+    target_kind = "goal"
+    column_prefix = "multi"
 
     def n_targets(self, cfg: MultiGoalConfig) -> int:
         return cfg.n_goals
 
-    def sample_task(self, rng: np.random.Generator, cfg: MultiGoalConfig) -> dict[str, Any]:
+    def sample_task(self, rng: np.random.Generator, cfg: MultiGoalConfig) -> Task:
         s = cfg.scale
         # Cell centres (33 and 67 for the default grid), chosen in random order, as in
         # the prototype's recorded traces.
@@ -37,15 +62,13 @@ class MultiGoal(Scenario):
         jitter = rng.uniform(-cfg.jitter * s, cfg.jitter * s, size=(cfg.n_goals, 2))
         return {"targets": cells[chosen] + jitter}
 
-    def task_metric(self, positions: FloatArray, targets: FloatArray, cfg: MultiGoalConfig) -> float:
-        return float(nearest_distances(positions, targets).mean())
+    def task_metric(self, positions: FloatArray, targets: FloatArray, cfg: MultiGoalConfig) -> FloatArray:
+        return nearest_distances(positions, targets).mean(axis=-1)
 
-    def reward(self, positions: FloatArray, targets: FloatArray, cfg: MultiGoalConfig) -> float:
-        diff = positions[:, None, :] - targets[None, :, :]
-        nearest = np.einsum("nmk,nmk->nm", diff, diff).argmin(axis=1)
-        counts = np.bincount(nearest, minlength=len(targets))
-        fair = len(positions) / len(targets)
-        imbalance = np.abs(counts - fair).mean() / fair
+    def reward(self, positions: FloatArray, targets: FloatArray, cfg: MultiGoalConfig) -> FloatArray:
+        counts = goal_counts(positions, targets)
+        fair = positions.shape[1] / targets.shape[1]
+        imbalance = np.abs(counts - fair).mean(axis=1) / fair
         return -(self.task_metric(positions, targets, cfg) + 5.0 * imbalance) / (10.0 * cfg.scale)
 
 

@@ -239,7 +239,7 @@ def test_reset_options_reproduce_a_state(env_id: str) -> None:
     for _ in range(7):
         env.step_arrays(rng.random((10, 5)))
     snapshot = {"positions": env.positions, "velocities": env.velocities, "targets": env.targets}
-    obs_then, state_then = env._obs_array.copy(), env.state()
+    obs_then, state_then = env.world.obs[0].copy(), env.state()
     actions = rng.random((15, 10, 5))
     future = [env.step_arrays(a)[0].copy() for a in actions]
 

@@ -1,0 +1,533 @@
+"""Compiled kernels of the world core: one call advances every copy of a batched world.
+
+Every kernel takes stacked arrays with a leading copy axis ``E`` — positions and velocities
+``(E, N, 2)`` float64, actions ``(E, N, 5)`` float64 — and loops over copies and agents in
+compiled code (numba, no ``fastmath``: the arithmetic is IEEE double, in the same order as
+the plain Python loops in ``tests/envs``, so results are reproducible bit for bit).
+
+Neighbourhoods: small swarms (``N <= DENSE_MAX``) scan every pair; larger ones bin agents
+into a uniform grid of cells at least one query radius wide (a counting sort, linear in
+``N``) and scan the 3 × 3 cells around each agent. Both give the same result: every
+neighbour search breaks ties by agent index.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+#: Up to this many agents a copy scans all pairs; above it, a grid of cells.
+DENSE_MAX = 64
+
+#: The prototype's rounding slack: a just-separated pair (4 − 1e−15) is not pushed again.
+PUSH_TOLERANCE = 1e-6
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+# ------------------------------------------------------------------ dynamics
+@_jit
+def integrate(pos, vel, act, retention, gain, max_speed, side, wall_bounce):  # pragma: no cover - compiled
+    """Velocity update, speed cap, move and wall bounce, in place.
+
+    Args:
+        pos: ``(E, N, 2)`` positions, updated in place.
+        vel: ``(E, N, 2)`` velocities, updated in place.
+        act: ``(E, N, 5)`` actions ``[hold, left, right, down, up]``.
+    """
+    cap2 = max_speed * max_speed
+    for e in range(pos.shape[0]):
+        for i in range(pos.shape[1]):
+            vx = retention * vel[e, i, 0] + gain * (act[e, i, 2] - act[e, i, 1])
+            vy = retention * vel[e, i, 1] + gain * (act[e, i, 4] - act[e, i, 3])
+            speed2 = vx * vx + vy * vy
+            if speed2 > cap2:
+                f = max_speed / math.sqrt(speed2)
+                vx *= f
+                vy *= f
+            x = pos[e, i, 0] + vx
+            y = pos[e, i, 1] + vy
+            if x < 0.0 or x > side:
+                x = min(max(x, 0.0), side)
+                vx *= wall_bounce
+            if y < 0.0 or y > side:
+                y = min(max(y, 0.0), side)
+                vy *= wall_bounce
+            pos[e, i, 0], pos[e, i, 1] = x, y
+            vel[e, i, 0], vel[e, i, 1] = vx, vy
+
+
+# ---------------------------------------------------------------------- grid
+@_jit
+def _build_grid(p, cell, side):  # pragma: no cover - compiled
+    """Counting sort of ``p`` ``(N, 2)`` into square cells of side ``cell``.
+
+    Returns:
+        ``(cx, cy, start, members, width)``: each agent's cell coordinates ``(N,)``, the
+        ``(width² + 1,)`` offsets into ``members`` ``(N,)`` (agents of a cell in index order).
+    """
+    n = p.shape[0]
+    # A hair wider than asked, so that rounding in ``p / cell`` never splits a pair at the
+    # query radius across non-adjacent cells; capped at 1024 cells per axis.
+    cell = max(cell * 1.000001, side / 1023.0)
+    width = int(side / cell) + 1
+    cx = np.empty(n, np.int64)
+    cy = np.empty(n, np.int64)
+    start = np.zeros(width * width + 1, np.int64)
+    for i in range(n):
+        a = min(max(int(p[i, 0] / cell), 0), width - 1)
+        b = min(max(int(p[i, 1] / cell), 0), width - 1)
+        cx[i], cy[i] = a, b
+        start[a * width + b + 1] += 1
+    for c in range(width * width):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    members = np.empty(n, np.int64)
+    for i in range(n):
+        c = cx[i] * width + cy[i]
+        members[fill[c]] = i
+        fill[c] += 1
+    return cx, cy, start, members, width
+
+
+@_jit
+def _later_candidates(a, cx, cy, start, members, width, out):  # pragma: no cover - compiled
+    """Agents ``b > a`` in the 3 × 3 cells around agent ``a``'s cell, ascending, into ``out``; returns the count."""
+    count = 0
+    for gx in range(max(cx[a] - 1, 0), min(cx[a] + 2, width)):
+        for gy in range(max(cy[a] - 1, 0), min(cy[a] + 2, width)):
+            c = gx * width + gy
+            for k in range(start[c], start[c + 1]):
+                b = members[k]
+                if b > a:
+                    out[count] = b
+                    count += 1
+    out[:count].sort()
+    return count
+
+
+# ----------------------------------------------------- sequential exclusion
+@_jit
+def _push_pair(x, v, a, b, gap, limit, factor, side, moved):  # pragma: no cover - compiled
+    """The prototype's push of one pair, in place on one copy's ``(N, 2)`` arrays; True if pushed."""
+    dx = x[a, 0] - x[b, 0]
+    dy = x[a, 1] - x[b, 1]
+    dist = math.hypot(dx, dy)
+    if not (1e-9 < dist < limit):
+        return False
+    half = 0.5 * (gap - dist) / dist
+    ox, oy = x[a, 0], x[a, 1]
+    x[a, 0] = min(max(ox + half * dx, 0.0), side)
+    x[a, 1] = min(max(oy + half * dy, 0.0), side)
+    moved[a] += math.hypot(x[a, 0] - ox, x[a, 1] - oy)
+    ox, oy = x[b, 0], x[b, 1]
+    x[b, 0] = min(max(ox - half * dx, 0.0), side)
+    x[b, 1] = min(max(oy - half * dy, 0.0), side)
+    moved[b] += math.hypot(x[b, 0] - ox, x[b, 1] - oy)
+    v[a, 0] *= factor
+    v[a, 1] *= factor
+    v[b, 0] *= factor
+    v[b, 1] *= factor
+    return True
+
+
+@_jit
+def _sequential_dense(x, v, gap, limit, factor, side, sweeps, moved):  # pragma: no cover - compiled
+    n = x.shape[0]
+    for _ in range(sweeps):
+        pushed = False
+        for a in range(n - 1):
+            for b in range(a + 1, n):
+                if _push_pair(x, v, a, b, gap, limit, factor, side, moved):
+                    pushed = True
+        if not pushed:
+            return
+
+
+@_jit
+def _two_largest_sum(values):  # pragma: no cover - compiled
+    first = 0.0
+    second = 0.0
+    for value in values:
+        if value > first:
+            first, second = value, first
+        elif value > second:
+            second = value
+    return first + second
+
+
+@_jit
+def _sequential_grid(x, v, gap, limit, factor, side, sweeps, moved):  # pragma: no cover - compiled
+    # Candidates of a sweep come from a grid built on the positions at its start, with cells
+    # ``gap + slack`` wide. A pair that overlaps when it is visited was closer than
+    # ``gap + moved_a + moved_b`` at the start, so the grid holds it as long as no two agents
+    # moved more than ``slack`` in total; otherwise the sweep is redone with a wider slack.
+    n = x.shape[0]
+    slack = gap
+    out = np.empty(n, np.int64)
+    for _ in range(sweeps):
+        while True:
+            x0 = x.copy()
+            v0 = v.copy()
+            moved[:] = 0.0
+            cx, cy, start, members, width = _build_grid(x0, gap + slack, side)
+            pushed = False
+            for a in range(n - 1):
+                count = _later_candidates(a, cx, cy, start, members, width, out)
+                for k in range(count):
+                    if _push_pair(x, v, a, out[k], gap, limit, factor, side, moved):
+                        pushed = True
+            top = _two_largest_sum(moved)
+            if top <= slack:
+                break
+            x[:] = x0
+            v[:] = v0
+            slack = 2.0 * top + gap
+        if not pushed:
+            return
+
+
+@_jit
+def exclusion_sequential(pos, vel, gap, factor, side, sweeps):  # pragma: no cover - compiled
+    """The prototype's body exclusion on every copy, in place.
+
+    Up to ``sweeps`` sweeps over the pairs ``a < b`` in index order; a pair closer than
+    ``gap − 1e−6`` (and farther than 1e−9) is pushed apart along its normal by half the
+    penetration each, both velocities are multiplied by ``factor``, both agents are clamped
+    into the arena (no velocity change); a sweep without a push ends the loop.
+
+    Args:
+        pos: ``(E, N, 2)``, updated in place.
+        vel: ``(E, N, 2)``, updated in place.
+    """
+    n = pos.shape[1]
+    if n < 2 or gap <= 0.0 or sweeps == 0:
+        return
+    limit = gap - PUSH_TOLERANCE
+    moved = np.zeros(n)
+    for e in range(pos.shape[0]):
+        if n <= DENSE_MAX:
+            _sequential_dense(pos[e], vel[e], gap, limit, factor, side, sweeps, moved)
+        else:
+            _sequential_grid(pos[e], vel[e], gap, limit, factor, side, sweeps, moved)
+
+
+# ----------------------------------------------------- vectorized exclusion
+@_jit
+def _overlapping_pairs(x, gap, side, pairs):  # pragma: no cover - compiled
+    """Pairs ``a < b`` closer than ``gap`` (strict) in index order into ``pairs`` ``(capacity, 2)``; returns the count or -1 if full."""
+    n = x.shape[0]
+    gap2 = gap * gap
+    count = 0
+    if n <= DENSE_MAX:
+        for a in range(n - 1):
+            for b in range(a + 1, n):
+                dx = x[a, 0] - x[b, 0]
+                dy = x[a, 1] - x[b, 1]
+                if dx * dx + dy * dy < gap2:
+                    if count == pairs.shape[0]:
+                        return -1
+                    pairs[count, 0], pairs[count, 1] = a, b
+                    count += 1
+        return count
+    cx, cy, start, members, width = _build_grid(x, gap, side)
+    out = np.empty(n, np.int64)
+    for a in range(n - 1):
+        m = _later_candidates(a, cx, cy, start, members, width, out)
+        for k in range(m):
+            b = out[k]
+            dx = x[a, 0] - x[b, 0]
+            dy = x[a, 1] - x[b, 1]
+            if dx * dx + dy * dy < gap2:
+                if count == pairs.shape[0]:
+                    return -1
+                pairs[count, 0], pairs[count, 1] = a, b
+                count += 1
+    return count
+
+
+@_jit
+def _jacobi_copy(x, v, gap, factor, side, wall_bounce, sweeps):  # pragma: no cover - compiled
+    n = x.shape[0]
+    pairs = np.empty((4 * n, 2), np.int64)
+    shift = np.empty((n, 2))
+    count_of = np.empty(n, np.int64)
+    for _ in range(sweeps):
+        m = _overlapping_pairs(x, gap, side, pairs)
+        while m < 0:
+            pairs = np.empty((2 * pairs.shape[0], 2), np.int64)
+            m = _overlapping_pairs(x, gap, side, pairs)
+        if m == 0:
+            return
+        push = np.empty((m, 2))
+        for k in range(m):
+            a, b = pairs[k, 0], pairs[k, 1]
+            dx = x[a, 0] - x[b, 0]
+            dy = x[a, 1] - x[b, 1]
+            dist = math.sqrt(dx * dx + dy * dy)
+            half = 0.5 * (gap - dist)
+            if dist > 1e-12:
+                push[k, 0] = dx / dist * half
+                push[k, 1] = dy / dist * half
+            else:  # coincident centres: the lower index goes left
+                push[k, 0] = -1.0 * half
+                push[k, 1] = 0.0 * half
+        # Pushes accumulate in pair order, first as the lower member, then as the higher.
+        shift[:] = 0.0
+        count_of[:] = 0
+        for k in range(m):
+            a = pairs[k, 0]
+            shift[a, 0] += push[k, 0]
+            shift[a, 1] += push[k, 1]
+            count_of[a] += 1
+        for k in range(m):
+            b = pairs[k, 1]
+            shift[b, 0] += -push[k, 0]
+            shift[b, 1] += -push[k, 1]
+            count_of[b] += 1
+        for i in range(n):
+            f = math.pow(factor, float(count_of[i]))
+            vx = v[i, 0] * f
+            vy = v[i, 1] * f
+            px = x[i, 0] + shift[i, 0]
+            py = x[i, 1] + shift[i, 1]
+            if px < 0.0 or px > side:
+                px = min(max(px, 0.0), side)
+                vx *= wall_bounce
+            if py < 0.0 or py > side:
+                py = min(max(py, 0.0), side)
+                vy *= wall_bounce
+            x[i, 0], x[i, 1] = px, py
+            v[i, 0], v[i, 1] = vx, vy
+
+
+@_jit
+def exclusion_vectorized(pos, vel, gap, factor, side, wall_bounce, sweeps):  # pragma: no cover - compiled
+    """Jacobi body exclusion on every copy, in place: up to ``sweeps`` sweeps.
+
+    Each sweep finds every pair closer than ``gap`` on the current positions and pushes both
+    members apart along the pair normal by half the penetration (the pushes of one sweep are
+    summed: for each agent, first over the pairs where it is the lower index, then over those
+    where it is the higher, each in pair index order); a member's velocity is multiplied by
+    ``factor`` once per pair it is in; then agents are clamped into the arena as the wall
+    bounce does. Coincident centres are separated along +x (lower index to the left).
+    """
+    if pos.shape[1] < 2 or gap <= 0.0 or sweeps == 0:
+        return
+    for e in range(pos.shape[0]):
+        _jacobi_copy(pos[e], vel[e], gap, factor, side, wall_bounce, sweeps)
+
+
+# --------------------------------------------------------------- observations
+@_jit
+def _insert(d2, j, best_d2, best_j, count, k):  # pragma: no cover - compiled
+    """Insert peer ``j`` at squared distance ``d2`` into the sorted top-``k`` lists; returns the new count."""
+    if count < k:
+        q = count
+        count += 1
+    elif d2 < best_d2[k - 1] or (d2 == best_d2[k - 1] and j < best_j[k - 1]):
+        q = k - 1
+    else:
+        return count
+    while q > 0 and (d2 < best_d2[q - 1] or (d2 == best_d2[q - 1] and j < best_j[q - 1])):
+        best_d2[q] = best_d2[q - 1]
+        best_j[q] = best_j[q - 1]
+        q -= 1
+    best_d2[q] = d2
+    best_j[q] = j
+    return count
+
+
+@_jit
+def nearest_peers(pos, radius, k, side, index, mask):  # pragma: no cover - compiled
+    """The ``k`` nearest peers of every agent within ``radius`` (inclusive), nearest first, ties by index.
+
+    Args:
+        pos: ``(E, N, 2)`` positions.
+        index: ``(E, N, k)`` int64 output, peer indices (0 in empty slots).
+        mask: ``(E, N, k)`` bool output, True where the slot holds a peer.
+    """
+    n = pos.shape[1]
+    r2 = radius * radius
+    best_d2 = np.empty(max(k, 1))
+    best_j = np.empty(max(k, 1), np.int64)
+    index[:] = 0
+    mask[:] = False
+    if k == 0 or n < 2:
+        return
+    cand = np.empty(n, np.int64)
+    for e in range(pos.shape[0]):
+        p = pos[e]
+        dense = n <= DENSE_MAX
+        if not dense:
+            cx, cy, start, members, width = _build_grid(p, radius, side)
+        for i in range(n):
+            count = 0
+            if dense:
+                for j in range(n):
+                    if j != i:
+                        dx = p[j, 0] - p[i, 0]
+                        dy = p[j, 1] - p[i, 1]
+                        d2 = dx * dx + dy * dy
+                        if d2 <= r2:
+                            count = _insert(d2, j, best_d2, best_j, count, k)
+            else:
+                m = 0
+                for gx in range(max(cx[i] - 1, 0), min(cx[i] + 2, width)):
+                    for gy in range(max(cy[i] - 1, 0), min(cy[i] + 2, width)):
+                        c = gx * width + gy
+                        for q in range(start[c], start[c + 1]):
+                            cand[m] = members[q]
+                            m += 1
+                for q in range(m):
+                    j = cand[q]
+                    if j != i:
+                        dx = p[j, 0] - p[i, 0]
+                        dy = p[j, 1] - p[i, 1]
+                        d2 = dx * dx + dy * dy
+                        if d2 <= r2:
+                            count = _insert(d2, j, best_d2, best_j, count, k)
+            for q in range(count):
+                index[e, i, q] = best_j[q]
+                mask[e, i, q] = True
+
+
+@_jit
+def fill_observations(pos, vel, tgt, index, mask, obs):  # pragma: no cover - compiled
+    """Write observations ``(E, N, 4 + 2M + 3k)`` float32 from the state and the peer lists.
+
+    Layout per agent: own position (2), own velocity (2), targets relative to the agent
+    (2M), relative positions of the peer slots (2k, zero where empty), peer mask (k).
+    """
+    m = tgt.shape[1]
+    k = index.shape[2]
+    t_end = 4 + 2 * m
+    for e in range(pos.shape[0]):
+        for i in range(pos.shape[1]):
+            x, y = pos[e, i, 0], pos[e, i, 1]
+            o = obs[e, i]
+            o[0] = x
+            o[1] = y
+            o[2] = vel[e, i, 0]
+            o[3] = vel[e, i, 1]
+            for q in range(m):
+                o[4 + 2 * q] = tgt[e, q, 0] - x
+                o[5 + 2 * q] = tgt[e, q, 1] - y
+            for q in range(k):
+                if mask[e, i, q]:
+                    j = index[e, i, q]
+                    o[t_end + 2 * q] = pos[e, j, 0] - x
+                    o[t_end + 2 * q + 1] = pos[e, j, 1] - y
+                    o[t_end + 2 * k + q] = 1.0
+                else:
+                    o[t_end + 2 * q] = 0.0
+                    o[t_end + 2 * q + 1] = 0.0
+                    o[t_end + 2 * k + q] = 0.0
+
+
+# ------------------------------------------------------------------ lattices
+@_jit
+def _nearest_two(points, pos, first, second, owner):  # pragma: no cover - compiled
+    for e in range(pos.shape[0]):
+        for p in range(points.shape[0]):
+            best = np.inf
+            runner = np.inf
+            who = 0
+            for i in range(pos.shape[1]):
+                dx = points[p, 0] - pos[e, i, 0]
+                dy = points[p, 1] - pos[e, i, 1]
+                d2 = dx * dx + dy * dy
+                if d2 < best:
+                    runner = best
+                    best = d2
+                    who = i
+                elif d2 < runner:
+                    runner = d2
+            first[e, p], second[e, p], owner[e, p] = best, runner, who
+
+
+def nearest_two(points: FloatArray, positions: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
+    """Squared distances from each point to its nearest and second-nearest agent, and the nearest's index.
+
+    Args:
+        points: ``(P, 2)`` query points.
+        positions: ``(E, N, 2)`` agents.
+
+    Returns:
+        ``(first, second, owner)``, each ``(E, P)``; ties go to the lower agent index;
+        ``second`` is ``inf`` for a single agent.
+    """
+    e, p = positions.shape[0], points.shape[0]
+    first, second = np.empty((e, p)), np.empty((e, p))
+    owner = np.empty((e, p), np.int64)
+    _nearest_two(
+        np.ascontiguousarray(points, dtype=np.float64),
+        np.ascontiguousarray(positions, dtype=np.float64),
+        first,
+        second,
+        owner,
+    )
+    return first, second, owner
+
+
+# ------------------------------------------------------------- stress noise
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+
+
+@_jit
+def _mix(z):  # pragma: no cover - compiled
+    # SplitMix64's finaliser: a bijection on 64-bit words that scrambles every input bit.
+    z = (z ^ (z >> np.uint64(30))) * _M1
+    z = (z ^ (z >> np.uint64(27))) * _M2
+    return z ^ (z >> np.uint64(31))
+
+
+@_jit
+def _uniform(key, counter, item):  # pragma: no cover - compiled
+    """A uniform draw in ``(0, 1)`` that depends only on ``(key, counter, item)``."""
+    z = _mix(key ^ _mix(counter * _GOLDEN + np.uint64(item)))
+    return (float(z >> np.uint64(11)) + 0.5) * (1.0 / 9007199254740992.0)
+
+
+@_jit
+def stress_observations(obs, keys, counters, kind, level, peer_start, mask_start, low, high):  # pragma: no cover
+    """Gaussian noise (``kind == 0``) or coordinate dropout (``kind == 1``) on coordinate entries, in place.
+
+    Coordinate entries are own position and velocity, the relative targets and the relative
+    positions of the peer slots that hold a peer (read from the peer mask); padding and the
+    mask are left alone. Every draw is a pure function of the copy's ``keys[e]``, its
+    ``counters[e]`` (which observation of the copy's stream this is) and the entry, so that
+    copy ``e`` of a batched world draws what a single env with the same key draws. Noisy
+    values are clipped into ``[low, high]`` (the observation space).
+
+    Args:
+        obs: ``(E, N, D)`` float32, changed in place.
+        keys: ``(E,)`` uint64 stream keys.
+        counters: ``(E,)`` uint64 observation counters.
+        level: Noise standard deviation, or drop probability.
+        low: ``(D,)`` float32 lower bounds.
+        high: ``(D,)`` float32 upper bounds.
+    """
+    n, d = obs.shape[1], obs.shape[2]
+    for e in range(obs.shape[0]):
+        key, counter = keys[e], counters[e]
+        for i in range(n):
+            for q in range(mask_start):
+                if q >= peer_start and obs[e, i, mask_start + (q - peer_start) // 2] <= 0.5:
+                    continue
+                item = 2 * (i * d + q)
+                if kind == 0:
+                    u1 = _uniform(key, counter, item)
+                    u2 = _uniform(key, counter, item + 1)
+                    z = math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+                    value = np.float32(float(obs[e, i, q]) + level * z)
+                    obs[e, i, q] = min(max(value, low[q]), high[q])
+                elif _uniform(key, counter, item) < level:
+                    obs[e, i, q] = 0.0

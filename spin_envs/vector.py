@@ -1,0 +1,152 @@
+"""``SwarmVectorEnv``: ``E`` copies of a scenario as one Gymnasium vector env, stepped in one array step.
+
+Each sub-env is the centralised view of one copy: observation ``(N, obs_dim)`` float32,
+action ``(N, 5)`` in ``[0, 1]``, the team reward, ``terminated`` always False and
+``truncated`` after ``max_cycles`` steps. The batch: observations ``(E, N, obs_dim)``,
+actions ``(E, N, 5)``, rewards, terminations and truncations ``(E,)``.
+
+Seeding follows Gymnasium's convention for sub-envs: ``reset(seed=s)`` resets copy ``e``
+with seed ``s + e`` (a list gives one seed per copy), so copy ``e`` plays exactly the
+episode of ``spin_envs.make(id).reset(seed=s + e)``, stress included.
+
+Autoreset: ``autoreset_mode="next_step"`` (Gymnasium's default): a copy truncated by a step
+is reset by the next ``step`` call, which ignores that copy's action and returns its first
+observation with reward 0 and both flags False. ``"same_step"``: the truncated copy is reset
+within the same step; its last observation is in ``infos["final_obs"]`` (an object array,
+``None`` for the other copies, mask ``infos["_final_obs"]``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from numpy.typing import NDArray
+
+from spin_envs.env import build_config
+from spin_envs.registry import REGISTRY, resolve_id
+from spin_envs.scenarios.base import FloatArray
+from spin_envs.world import BatchedWorld
+from spin_envs.wrappers import stress_layers
+
+_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+
+
+class SwarmVectorEnv(VectorEnv):
+    """``num_envs`` copies of a registered scenario in one :class:`~spin_envs.world.BatchedWorld`.
+
+    Args:
+        env_id: A registered id or a short scenario name.
+        num_envs: Number of copies ``E``.
+        noise_sigma: Gaussian observation noise (per copy, its own seeded stream).
+        dropout_rate: Coordinate dropout (per copy, its own seeded stream).
+        autoreset_mode: ``"next_step"`` (default) or ``"same_step"`` (see the module doc).
+        **overrides: Config fields of the scenario.
+    """
+
+    def __init__(
+        self,
+        env_id: str,
+        num_envs: int = 1,
+        *,
+        noise_sigma: float = 0.0,
+        dropout_rate: float = 0.0,
+        autoreset_mode: str | AutoresetMode = "next_step",
+        **overrides: Any,
+    ) -> None:
+        entry = REGISTRY[resolve_id(env_id)]
+        scenario = entry.env_cls.scenario
+        self.config = build_config(scenario.config_cls, None, {**entry.defaults, **overrides})
+        mode = autoreset_mode.value if isinstance(autoreset_mode, AutoresetMode) else autoreset_mode
+        if mode not in _MODES:
+            raise ValueError(f"autoreset_mode={autoreset_mode!r} is invalid: expected one of {list(_MODES)}")
+        self.autoreset_mode = _MODES[mode]
+        self.world = BatchedWorld(scenario, self.config, num_envs, stress_layers(noise_sigma, dropout_rate))
+        self.scenario = scenario
+        self.num_envs = self.world.num_envs
+        n, d = self.config.n_agents, self.world.obs_dim
+        self.single_observation_space = spaces.Box(
+            np.broadcast_to(self.world.obs_low, (n, d)).copy(),
+            np.broadcast_to(self.world.obs_high, (n, d)).copy(),
+            dtype=np.float32,
+        )
+        self.single_action_space = spaces.Box(0.0, 1.0, (n, 5), np.float32)
+        self.observation_space = spaces.Box(
+            np.broadcast_to(self.world.obs_low, (self.num_envs, n, d)).copy(),
+            np.broadcast_to(self.world.obs_high, (self.num_envs, n, d)).copy(),
+            dtype=np.float32,
+        )
+        self.action_space = spaces.Box(0.0, 1.0, (self.num_envs, n, 5), np.float32)
+        self.metadata = {"autoreset_mode": self.autoreset_mode, "render_modes": []}
+        self.render_mode = None
+        self.spec = None
+        self._autoreset = np.zeros(self.num_envs, bool)
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Reset every copy (or those in ``options["reset_mask"]``).
+
+        Args:
+            seed: ``s`` resets copy ``e`` with ``s + e``; a list gives one seed per copy.
+            options: ``"reset_mask"`` ``(E,)`` bool selects the copies to reset; the keys of
+                :func:`spin_envs.validation.check_reset_options` with a leading ``E`` axis
+                give each copy's start (rows of copies not reset are ignored).
+
+        Returns:
+            ``(observations (E, N, obs_dim), {})``.
+        """
+        options = dict(options or {})
+        mask = np.asarray(options.pop("reset_mask", np.ones(self.num_envs, bool)))
+        if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
+            raise ValueError(f"options['reset_mask'] must be a bool array of shape ({self.num_envs},), got {mask!r}")
+        copies = np.flatnonzero(mask)
+        if seed is None:
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + e for e in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed has {len(seeds)} entries: expected one per copy ({self.num_envs})")
+        per_copy = [{k: np.asarray(v)[e] for k, v in options.items()} for e in copies.tolist()]
+        self.world.reset(copies, [seeds[e] for e in copies.tolist()], per_copy)
+        self._autoreset[copies] = False
+        return self.world.obs.copy(), {}
+
+    def step(
+        self, actions: NDArray[Any]
+    ) -> tuple[NDArray[np.float32], FloatArray, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
+        """Step every copy with actions ``(E, N, 5)``; see the module doc for autoreset."""
+        pending = self._autoreset if self._autoreset.any() else None
+        obs, reward, truncated = self.world.step(actions, reset=pending)
+        truncated = truncated.copy()
+        infos: dict[str, Any] = {}
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            self._autoreset = truncated.copy()
+            out = obs.copy()
+        else:
+            out = obs.copy()
+            done = np.flatnonzero(truncated)
+            if len(done):
+                final = np.full(self.num_envs, None, dtype=object)
+                for e in done.tolist():
+                    final[e] = out[e].copy()
+                infos = {"final_obs": final, "_final_obs": truncated.copy()}
+                self.world.reset(done)
+                out[done] = self.world.obs[done]
+        return out, reward, np.zeros(self.num_envs, bool), truncated, infos
+
+    # --------------------------------------------------------------- ground truth
+    def task_metric(self) -> FloatArray:
+        """``(E,)`` primary task metric of each copy's true state."""
+        return self.world.task_metric()
+
+    def state(self) -> NDArray[np.float32]:
+        """``(E, 4N + 2M + 1)`` global states."""
+        return self.world.state()
+
+    def close(self, **kwargs: Any) -> None:
+        """Nothing to release: the copies live in this process's arrays."""

@@ -1,0 +1,288 @@
+"""``BatchedWorld``: ``E`` copies of one scenario, stepped together in one array step.
+
+This is the one implementation of the swarm world. The PettingZoo env is a view of a world
+with ``E = 1``; the Gymnasium vector env and the TorchRL env are views of a world with ``E``
+copies. Copy ``e`` owns its generator (seeded as the single env would be), its task, its
+clock and its stress streams, so it plays exactly the episode a single env reset with the
+same seed plays, whatever the other copies do.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from numpy.typing import NDArray
+
+from spin_envs import core, kernels
+from spin_envs.config import WorldConfig
+from spin_envs.scenarios.base import FloatArray, Scenario, stack_tasks
+from spin_envs.validation import RESET_KEYS, check_actions, check_reset_options
+
+#: ``reset`` option keys a world understands.
+RESET_OPTIONS = RESET_KEYS
+
+
+@dataclass(frozen=True)
+class Stress:
+    """One observation-stress layer, applied after the world computes the observations.
+
+    Attributes:
+        kind: ``"noise"`` (Gaussian, standard deviation ``level``) or ``"dropout"``
+            (each coordinate entry set to 0 with probability ``level``).
+        level: The standard deviation or the drop probability.
+    """
+
+    kind: str
+    level: float
+
+    @property
+    def spawn_key(self) -> int:
+        """Key that separates this layer's stream from the env's generator and other layers."""
+        return 1 if self.kind == "noise" else 2
+
+    def stream_key(self, seed: int | None) -> np.uint64:
+        """The layer's stream key for a reset with ``seed`` (``None``: fresh OS entropy)."""
+        sequence = np.random.SeedSequence(seed, spawn_key=(self.spawn_key,))
+        return sequence.generate_state(1, np.uint64)[0]
+
+
+class BatchedWorld:
+    """``E`` independent copies of one scenario.
+
+    Args:
+        scenario: The scenario object.
+        config: Its config.
+        num_envs: Number of copies ``E``.
+        stress: Observation-stress layers, applied in order.
+
+    Attributes:
+        positions: ``(E, N, 2)`` true positions.
+        velocities: ``(E, N, 2)`` true velocities.
+        targets: ``(E, M, 2)`` true targets at each copy's current step.
+        t: ``(E,)`` steps since each copy's reset.
+        obs: ``(E, N, obs_dim)`` float32, the latest observations (stress applied).
+        needs_reset: ``(E,)`` True for copies that were never reset or are truncated.
+    """
+
+    def __init__(
+        self, scenario: Scenario, config: WorldConfig, num_envs: int = 1, stress: Sequence[Stress] = ()
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs={num_envs!r} is invalid: expected an integer >= 1")
+        self.scenario, self.config, self.num_envs = scenario, config, int(num_envs)
+        e, n = self.num_envs, config.n_agents
+        self.n_targets = scenario.n_targets(config)
+        self.obs_dim = core.obs_dim(self.n_targets, config.k_max)
+        self.layout = core.observation_layout(self.n_targets, config.k_max)
+        self.max_cycles = config.max_cycles
+        self.positions = np.zeros((e, n, 2))
+        self.velocities = np.zeros((e, n, 2))
+        self.targets = np.zeros((e, self.n_targets, 2))
+        self.t = np.zeros(e, np.int64)
+        self.obs = np.zeros((e, n, self.obs_dim), np.float32)
+        self.needs_reset = np.ones(e, bool)
+        self.rngs: list[np.random.Generator | None] = [None] * e
+        self.task: dict[str, NDArray[Any]] | None = None
+        self._path: FloatArray | None = None  # (E, T + 1, M, 2) recorded target paths
+        self._has_path = np.zeros(e, bool)
+        self.stress = tuple(stress)
+        self._keys = np.zeros((len(self.stress), e), np.uint64)
+        self._counters = np.zeros(e, np.uint64)
+        bound = 2.0 * config.arena_size
+        self.obs_low = np.full(self.obs_dim, -bound, np.float32)
+        self.obs_high = np.full(self.obs_dim, bound, np.float32)
+        self.obs_low[self.layout["peer_mask"]], self.obs_high[self.layout["peer_mask"]] = 0.0, 1.0
+
+    # ------------------------------------------------------------------ reset
+    def rng(self, copy: int) -> np.random.Generator:
+        """Copy ``copy``'s generator (created from OS entropy on first use)."""
+        got = self.rngs[copy]
+        if got is None:
+            got, _ = seeding.np_random()
+            self.rngs[copy] = got
+        return got
+
+    def reset(
+        self,
+        copies: Sequence[int] | NDArray[np.integer] | None = None,
+        seeds: Sequence[int | None] | None = None,
+        options: Sequence[dict[str, Any] | None] | None = None,
+    ) -> NDArray[np.float32]:
+        """Start a new episode in the given copies and compute their observations.
+
+        Args:
+            copies: Indices of the copies to reset (all by default).
+            seeds: One seed per reset copy (``None`` entries continue that copy's streams).
+            options: One ``reset`` options dict per reset copy (keys in :data:`RESET_OPTIONS`).
+
+        Returns:
+            :attr:`obs` (all copies; the reset ones hold their first observation).
+        """
+        idx = np.arange(self.num_envs) if copies is None else np.asarray(copies, dtype=np.int64).reshape(-1)
+        if len(idx) == 0:
+            return self.obs
+        seeds = [None] * len(idx) if seeds is None else list(seeds)
+        options = [None] * len(idx) if options is None else list(options)
+        cfg = self.config
+        for copy, seed, opts in zip(idx.tolist(), seeds, options, strict=True):
+            self._reset_copy(copy, seed, opts, cfg)
+        self._observe(idx)
+        return self.obs
+
+    def _reset_copy(self, copy: int, seed: int | None, opts: dict[str, Any] | None, cfg: WorldConfig) -> None:
+        if seed is not None:
+            self.rngs[copy], _ = seeding.np_random(seed)
+        first_reset = self.rngs[copy] is None
+        rng = self.rng(copy)
+        if seed is not None or first_reset:
+            for layer, stress in enumerate(self.stress):
+                self._keys[layer, copy] = stress.stream_key(seed)
+            self._counters[copy] = 0
+        given = check_reset_options(opts, cfg, self.n_targets, self.max_cycles)
+        self.positions[copy] = core.sample_start(rng, cfg)
+        task = self.scenario.sample_task(rng, cfg)
+        self.velocities[copy] = 0.0
+        if "positions" in given:
+            self.positions[copy] = given["positions"]
+        if "velocities" in given:
+            self.velocities[copy] = given["velocities"]
+        if "targets" in given:
+            task = self.scenario.task_from_targets(given["targets"], task, cfg)
+        if self.task is None:
+            self.task = {k: np.repeat(v, self.num_envs, axis=0) for k, v in stack_tasks([task]).items()}
+        for key, value in task.items():
+            self.task[key][copy] = value
+        self._has_path[copy] = "target_path" in given
+        if "target_path" in given:
+            path = given["target_path"]
+            if self._path is None or self._path.shape[1] < len(path):
+                grown = np.zeros((self.num_envs, len(path), self.n_targets, 2))
+                if self._path is not None:
+                    grown[:, : self._path.shape[1]] = self._path
+                self._path = grown
+            self._path[copy, : len(path)] = path
+            self._path[copy, len(path) :] = path[-1]
+        self.t[copy] = 0
+        self.needs_reset[copy] = False
+        self.targets[copy] = self._targets_at(np.array([copy]))[0]
+
+    # ------------------------------------------------------------------- step
+    def step(
+        self, actions: NDArray[Any], reset: NDArray[np.bool_] | None = None, batched: bool = True
+    ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_]]:
+        """Advance every copy one step.
+
+        Args:
+            actions: ``(E, N, 5)`` actions in ``[0, 1]`` (validated: see
+                :func:`spin_envs.validation.check_actions`).
+            reset: Optional ``(E,)`` mask of copies to reset instead of stepping (Gymnasium's
+                next-step autoreset): their actions are ignored, their reward is 0 and they
+                are not truncated.
+            batched: False for a single env's ``(N, 5)`` actions (errors then name no copy).
+
+        Returns:
+            ``(obs (E, N, obs_dim) float32, team_reward (E,) float64, truncated (E,) bool)``.
+        """
+        cfg = self.config
+        stepping = ~reset if reset is not None else None
+        pending = self.needs_reset if stepping is None else self.needs_reset & stepping
+        if pending.any():
+            raise RuntimeError(
+                f"step() called on copy {int(np.argmax(pending))} before reset() or after it was truncated; "
+                "call reset() first"
+            )
+        a = check_actions(actions, self.num_envs, cfg.n_agents, cfg.strict_actions, batched)
+        core.step_world(self.positions, self.velocities, a, cfg)
+        self.t += 1
+        self.targets[:] = self._targets_at(None)
+        reset_idx = np.flatnonzero(reset) if reset is not None else np.empty(0, np.int64)
+        for copy in reset_idx.tolist():
+            self._reset_copy(copy, None, None, cfg)
+        self._observe(None)
+        if cfg.reward_mode == "zero":
+            reward = np.zeros(self.num_envs)
+        else:
+            reward = np.asarray(self.scenario.reward(self.positions, self.targets, cfg), dtype=np.float64)
+        truncated = self.t >= self.max_cycles
+        if len(reset_idx):
+            reward[reset_idx] = 0.0
+            truncated[reset_idx] = False
+        self.needs_reset |= truncated
+        return self.obs, reward, truncated
+
+    def _targets_at(self, copies: NDArray[np.int64] | None) -> FloatArray:
+        assert self.task is not None
+        task = self.task if copies is None else {k: v[copies] for k, v in self.task.items()}
+        t = self.t if copies is None else self.t[copies]
+        targets = np.asarray(self.scenario.targets_at(task, t, self.config), dtype=np.float64)
+        has_path = self._has_path if copies is None else self._has_path[copies]
+        if self._path is not None and has_path.any():
+            rows = np.flatnonzero(has_path)
+            chosen = np.arange(self.num_envs)[rows] if copies is None else copies[rows]
+            step = np.minimum(t[rows], self._path.shape[1] - 1)
+            targets = targets.copy()
+            targets[rows] = self._path[chosen, step]
+        return targets
+
+    def _observe(self, copies: NDArray[np.int64] | None) -> None:
+        cfg = self.config
+        if copies is None or len(copies) == self.num_envs:
+            core.observe(self.positions, self.velocities, self.targets, cfg, out=self.obs)
+            self._stress(self.obs, np.arange(self.num_envs))
+            return
+        obs = core.observe(self.positions[copies], self.velocities[copies], self.targets[copies], cfg)
+        self._stress(obs, copies)
+        self.obs[copies] = obs
+
+    def _stress(self, obs: NDArray[np.float32], copies: NDArray[np.int64]) -> None:
+        if not self.stress:
+            return
+        counters = self._counters[copies]
+        for layer, stress in enumerate(self.stress):
+            apply_stress(obs, stress, self._keys[layer, copies], counters, self.layout, self.obs_low, self.obs_high)
+        self._counters[copies] = counters + np.uint64(1)
+
+    # ------------------------------------------------------------ evaluation
+    def task_metric(self) -> FloatArray:
+        """``(E,)`` primary task metric of each copy's true state."""
+        return np.asarray(self.scenario.task_metric(self.positions, self.targets, self.config), dtype=np.float64)
+
+    def state(self) -> NDArray[np.float32]:
+        """``(E, 4N + 2M + 1)`` global state: positions, velocities, targets, ``t / max_cycles``."""
+        e = self.num_envs
+        return np.concatenate(
+            [
+                self.positions.reshape(e, -1),
+                self.velocities.reshape(e, -1),
+                self.targets.reshape(e, -1),
+                (self.t / self.max_cycles)[:, None],
+            ],
+            axis=1,
+        ).astype(np.float32)
+
+
+def apply_stress(
+    obs: NDArray[np.float32],
+    stress: Stress,
+    keys: NDArray[np.uint64],
+    counters: NDArray[np.uint64],
+    layout: dict[str, slice],
+    low: NDArray[np.float32],
+    high: NDArray[np.float32],
+) -> None:
+    """Apply one stress layer to ``obs`` ``(E, N, D)`` in place (see :func:`spin_envs.kernels.stress_observations`)."""
+    kernels.stress_observations(
+        obs,
+        np.ascontiguousarray(keys, dtype=np.uint64),
+        np.ascontiguousarray(counters, dtype=np.uint64),
+        0 if stress.kind == "noise" else 1,
+        float(stress.level),
+        layout["peers"].start,
+        layout["peer_mask"].start,
+        low,
+        high,
+    )
