@@ -186,8 +186,14 @@ class Trainer:
         frac = min(frames / max(self.config.n_iterations * self.config.frames_per_batch, 1), 1.0)
         return self.config.lr * (1.0 - 0.9 * frac)
 
-    def _prepare(self, data: Any) -> None:
-        """Agent-level done flags, GAE and batch-normalised advantages, in place on ``(E, T)`` data."""
+    def prepare_batch(self, data: Any) -> None:
+        """Agent-level done flags, GAE and batch-normalised advantages, in place on ``(E, T)`` data.
+
+        Sets ``("next", "agents", "done" | "terminated")`` ``(E, T, N, 1)`` from the team flags,
+        multiplies ``("next", "agents", "reward")`` by ``reward_scale``, and writes
+        ``"value_target"`` (GAE(γ, λ) advantage plus the critic's value) and ``"advantage"``,
+        the same advantage centred and divided by its (unbiased) standard deviation over the batch.
+        """
         shape = data.get(("next", "agents", "reward")).shape
         done = data.get(("next", "done")).unsqueeze(-1).expand(shape)
         terminated = (
@@ -273,7 +279,7 @@ class Trainer:
                 lr = self._lr_at(self.frames)
                 for group in self.optimizer.param_groups:
                     group["lr"] = lr
-                self._prepare(data)
+                self.prepare_batch(data)
                 stats = self._update(data)
                 collector.update_policy_weights_()
                 self.iteration += 1

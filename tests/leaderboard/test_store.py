@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from leaderboard import _io
+from leaderboard import store as store_module
 from leaderboard._io import atomic_write_text
 from leaderboard.store import (
     CorruptRecordError,
@@ -96,6 +97,35 @@ def test_concurrent_appends_do_not_interleave(tmp_path: Path) -> None:
         t.join()
     expected = sorted(100 * t + k for t in range(4) for k in range(25))
     assert sorted(r["seed"] for r in store.load()) == expected
+
+
+def test_append_fsyncs_the_results_file_after_writing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    store = ResultStore(tmp_path / "results.jsonl")
+    store.append(record(0))
+    synced: list[tuple[int, bytes]] = []
+    real_fsync = os.fsync
+
+    def spy(fd: int) -> None:
+        # The descriptor is the results file's, and the new line is already in it.
+        assert os.path.samestat(os.fstat(fd), os.stat(store.path))
+        synced.append((fd, store.path.read_bytes()))
+        real_fsync(fd)
+
+    monkeypatch.setattr(store_module.os, "fsync", spy)
+    store.append(record(1))
+    assert len(synced) == 1
+    assert synced[0][1].count(b"\n") == 2 and b'"seed": 1' in synced[0][1]
+
+
+def test_append_fails_loudly_if_fsync_fails(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    store = ResultStore(tmp_path / "results.jsonl")
+
+    def fail(fd: int) -> None:
+        raise OSError("simulated fsync failure")
+
+    monkeypatch.setattr(store_module.os, "fsync", fail)
+    with pytest.raises(OSError, match="simulated fsync failure"):
+        store.append(record(0))  # a record that may not be on disk is never reported as saved
 
 
 # ----------------------------------------------------------------------------- resume keys
