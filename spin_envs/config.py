@@ -1,6 +1,6 @@
 """Frozen configuration dataclasses for the swarm world and its scenarios.
 
-Every default is the paper's (SPEC §2). A scenario config subclasses
+Every default is the paper's. A scenario config subclasses
 :class:`WorldConfig` and adds its own target geometry; ``spin_envs.make`` applies
 keyword overrides with :func:`dataclasses.replace`, so a misspelled key is an error.
 """
@@ -8,8 +8,9 @@ keyword overrides with :func:`dataclasses.replace`, so a misspelled key is an er
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, fields
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 RewardMode = Literal["shaped", "zero"]
 ExclusionMode = Literal["sequential", "vectorized"]
@@ -19,14 +20,55 @@ ExclusionMode = Literal["sequential", "vectorized"]
 MAX_START_PACKING = 0.40
 
 
+#: One env of a configuration may need at most this much memory (arrays and the per-agent
+#: objects of the dict API); an absurd ``n_agents`` is refused before anything is allocated.
+MAX_ENV_BYTES = 8 * 2**30
+#: Lattice points per axis of Coverage's Lloyd cost, at most (4096² points take 0.5 GiB).
+MAX_LLOYD_LATTICE = 4096
+#: Python objects per agent and step in the dict API (observation row, reward, flags, info dict).
+_DICT_BYTES_PER_AGENT = 1024
+
+
 def _require(condition: bool, name: str, value: Any, allowed: str) -> None:
     if not condition:
         raise ValueError(f"{name}={value!r} is invalid: expected {allowed}")
 
 
+def _is_int(value: Any) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _int_at_least(name: str, value: Any, low: int) -> None:
+    _require(_is_int(value) and value >= low, name, value, f"an integer >= {low}")
+
+
+def _number(name: str, value: Any, low: float | None = None, high: float | None = None, open_low: bool = False) -> None:
+    """A finite real number in ``[low, high]`` (``(low, high]`` with ``open_low``); either bound optional."""
+    inside = _is_number(value)
+    if inside and low is not None:
+        inside = value > low if open_low else value >= low
+    if inside and high is not None:
+        inside = value <= high
+    if low is not None and high is not None:
+        allowed = f"a finite number in {'(' if open_low else '['}{low:g}, {high:g}]"
+    elif low is not None:
+        allowed = f"a finite number {'>' if open_low else '>='} {low:g}"
+    else:
+        allowed = "a finite number"
+    _require(inside, name, value, allowed)
+
+
+def _ordered(low_name: str, low: float, high_name: str, high: float) -> None:
+    _require(low <= high, low_name, low, f"at most {high_name}={high!r}")
+
+
 @dataclass(frozen=True)
 class WorldConfig:
-    """Physical world shared by all scenarios (SPEC §2).
+    """Physical world shared by all scenarios (the paper's defaults).
 
     Attributes:
         n_agents: Number of agents ``N``; agents are named ``agent_0 … agent_{N-1}``.
@@ -71,37 +113,24 @@ class WorldConfig:
     reward_mode: RewardMode = "shaped"
     strict_actions: bool = False
 
+    #: Target points in an observation (at most), for the memory estimate.
+    max_targets: ClassVar[int] = 9
+
     def __post_init__(self) -> None:
+        _int_at_least("n_agents", self.n_agents, 1)
+        _number("arena_size", self.arena_size, 0, open_low=True)
+        _int_at_least("max_cycles", self.max_cycles, 1)
+        _number("body_radius", self.body_radius, 0)
+        _number("sense_radius", self.sense_radius, 0, open_low=True)
+        _int_at_least("k_max", self.k_max, 0)
+        _number("velocity_retention", self.velocity_retention, 0, 1)
+        _number("accel_gain", self.accel_gain, 0)
+        _number("max_speed", self.max_speed, 0, open_low=True)
+        _number("wall_bounce", self.wall_bounce, -1, 0)
+        _number("push_velocity_factor", self.push_velocity_factor, 0, 1)
+        _int_at_least("exclusion_sweeps", self.exclusion_sweeps, 0)
         _require(
-            isinstance(self.n_agents, int) and not isinstance(self.n_agents, bool) and self.n_agents >= 1,
-            "n_agents",
-            self.n_agents,
-            "an integer >= 1",
-        )
-        _require(
-            math.isfinite(self.arena_size) and self.arena_size > 0, "arena_size", self.arena_size, "a finite number > 0"
-        )
-        _require(
-            isinstance(self.max_cycles, int) and self.max_cycles >= 1, "max_cycles", self.max_cycles, "an integer >= 1"
-        )
-        _require(self.body_radius >= 0, "body_radius", self.body_radius, "a number >= 0")
-        _require(self.sense_radius > 0, "sense_radius", self.sense_radius, "a number > 0")
-        _require(isinstance(self.k_max, int) and self.k_max >= 0, "k_max", self.k_max, "an integer >= 0")
-        _require(0 <= self.velocity_retention <= 1, "velocity_retention", self.velocity_retention, "a number in [0, 1]")
-        _require(self.accel_gain >= 0, "accel_gain", self.accel_gain, "a number >= 0")
-        _require(self.max_speed > 0, "max_speed", self.max_speed, "a number > 0")
-        _require(-1 <= self.wall_bounce <= 0, "wall_bounce", self.wall_bounce, "a number in [-1, 0]")
-        _require(
-            0 <= self.push_velocity_factor <= 1, "push_velocity_factor", self.push_velocity_factor, "a number in [0, 1]"
-        )
-        _require(
-            isinstance(self.exclusion_sweeps, int) and self.exclusion_sweeps >= 0,
-            "exclusion_sweeps",
-            self.exclusion_sweeps,
-            "an integer >= 0",
-        )
-        _require(
-            0 <= self.start_margin < self.arena_size / 2,
+            _is_number(self.start_margin) and 0 <= self.start_margin < self.arena_size / 2,
             "start_margin",
             self.start_margin,
             f"a number in [0, arena_size/2 = {self.arena_size / 2})",
@@ -110,6 +139,7 @@ class WorldConfig:
             self.exclusion in ("sequential", "vectorized"), "exclusion", self.exclusion, "'sequential' or 'vectorized'"
         )
         _require(self.reward_mode in ("shaped", "zero"), "reward_mode", self.reward_mode, "'shaped' or 'zero'")
+        _require(isinstance(self.strict_actions, bool), "strict_actions", self.strict_actions, "True or False")
         side = self.arena_size - 2 * self.start_margin
         fraction = self.n_agents * math.pi * self.body_radius**2 / side**2
         _require(
@@ -120,6 +150,30 @@ class WorldConfig:
             f"for arena_size={self.arena_size} and body_radius={self.body_radius} (start packing fraction "
             f"{fraction:.2f} > {MAX_START_PACKING}); raise arena_size to keep the density",
         )
+        self._check_memory()
+
+    def _bytes_per_agent(self) -> int:
+        """Peak bytes per agent of a step: observations (kept, wrapped and stacked), state, neighbours, dicts."""
+        obs_dim = 4 + 2 * self.max_targets + 3 * self.k_max
+        return 3 * 4 * obs_dim + 16 * 8 + 2 * 8 * self.k_max + _DICT_BYTES_PER_AGENT
+
+    def _fixed_bytes(self) -> int:
+        """Bytes that do not grow with ``N`` (a scenario's own arrays)."""
+        return 0
+
+    def estimated_bytes(self) -> int:
+        """A rough upper estimate of the memory one env of this config needs."""
+        return int(self.n_agents) * self._bytes_per_agent() + self._fixed_bytes()
+
+    def _check_memory(self) -> None:
+        need = self.estimated_bytes()
+        if need > MAX_ENV_BYTES:
+            most = max((MAX_ENV_BYTES - self._fixed_bytes()) // self._bytes_per_agent(), 0)
+            raise ValueError(
+                f"n_agents={self.n_agents!r} is invalid: expected at most {most:,} agents with k_max={self.k_max}; "
+                f"this config would need about {need / 2**30:.1f} GiB for one env (limit MAX_ENV_BYTES = "
+                f"{MAX_ENV_BYTES / 2**30:.0f} GiB)"
+            )
 
     @property
     def min_distance(self) -> float:
@@ -139,7 +193,7 @@ class WorldConfig:
 
 @dataclass(frozen=True)
 class TrackingConfig(WorldConfig):
-    """Tracking: one target on an oscillatory path (SPEC §3), coordinates for ``L = 100``.
+    """Tracking: one target on an oscillatory path, coordinates for ``L = 100``.
 
     Attributes:
         center_low: Lower bound of the path centre ``c ~ U[low, high]²``.
@@ -161,6 +215,30 @@ class TrackingConfig(WorldConfig):
     clip_low: float = 10.0
     clip_high: float = 90.0
 
+    max_targets: ClassVar[int] = 1
+
+    def __post_init__(self) -> None:
+        for name in ("center_low", "center_high", "clip_low", "clip_high"):
+            _number(name, getattr(self, name), 0, 100)
+        for name in ("amplitude_low", "amplitude_high"):
+            _number(name, getattr(self, name), 0)
+        _number("omega_x", self.omega_x)
+        _number("omega_y", self.omega_y)
+        _ordered("center_low", self.center_low, "center_high", self.center_high)
+        _ordered("amplitude_low", self.amplitude_low, "amplitude_high", self.amplitude_high)
+        _ordered("clip_low", self.clip_low, "clip_high", self.clip_high)
+        super().__post_init__()
+
+
+def _check_grid(cfg: CoverageConfig | MultiGoalConfig) -> None:
+    """Grid bounds in ``[0, 100]`` and a jitter that keeps every jittered cell centre in the arena."""
+    _number("grid_low", cfg.grid_low, 0, 100)
+    _number("grid_high", cfg.grid_high, 0, 100)
+    _require(cfg.grid_low < cfg.grid_high, "grid_low", cfg.grid_low, f"below grid_high={cfg.grid_high!r}")
+    half_cell = (cfg.grid_high - cfg.grid_low) / (2 * cfg.grid_cells)
+    room = min(cfg.grid_low + half_cell, 100 - (cfg.grid_high - half_cell))
+    _number("jitter", cfg.jitter, 0, room)
+
 
 @dataclass(frozen=True)
 class CoverageConfig(WorldConfig):
@@ -177,6 +255,24 @@ class CoverageConfig(WorldConfig):
     grid_high: float = 86.0
     jitter: float = 6.0
     lloyd_lattice: int = 16
+
+    max_targets: ClassVar[int] = 9
+    #: Cells per axis of the anchor grid.
+    grid_cells: ClassVar[int] = 3
+
+    def __post_init__(self) -> None:
+        _check_grid(self)
+        _require(
+            _is_int(self.lloyd_lattice) and 2 <= self.lloyd_lattice <= MAX_LLOYD_LATTICE,
+            "lloyd_lattice",
+            self.lloyd_lattice,
+            f"an integer in [2, {MAX_LLOYD_LATTICE}]",
+        )
+        super().__post_init__()
+
+    def _fixed_bytes(self) -> int:
+        # The reward's lattice: its points, their nearest distances and indices.
+        return 4 * 8 * int(self.lloyd_lattice) ** 2
 
 
 @dataclass(frozen=True)
@@ -195,6 +291,11 @@ class MultiGoalConfig(WorldConfig):
     jitter: float = 5.0
     n_goals: int = 3
 
+    max_targets: ClassVar[int] = 4
+    #: Cells per axis of the goal grid.
+    grid_cells: ClassVar[int] = 2
+
     def __post_init__(self) -> None:
+        _check_grid(self)
+        _require(_is_int(self.n_goals) and 1 <= self.n_goals <= 4, "n_goals", self.n_goals, "an integer in [1, 4]")
         super().__post_init__()
-        _require(1 <= self.n_goals <= 4, "n_goals", self.n_goals, "an integer in [1, 4]")
