@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> None:
         )
 
     env = BatchedSwarmEnv(args.scenario, n_envs=16, seed=0)
-    actor = make_actor(actor_net(env_info_of(env.copies[0]), 128, 2, 0.6))
+    actor = make_actor(actor_net(env_info_of(env.template), 128, 2, 0.6))
     frames = 16 * 120
 
     def collect() -> None:

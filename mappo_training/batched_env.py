@@ -1,10 +1,8 @@
-"""A TorchRL env over ``E`` copies of one swarm scenario, all agents converted at once.
+"""A TorchRL env over ``E`` copies of one swarm scenario, stepped as one batched world.
 
-TorchRL's stock ``PettingZooWrapper`` turns every agent's observation, reward and
-flag into tensors one agent at a time, which is the collection bottleneck at
-``N = 10`` (SPEC §7). :class:`BatchedSwarmEnv` instead calls
-``SwarmEnv.reset_arrays`` / ``step_arrays`` on each copy and moves the stacked
-``(E, N, ·)`` arrays into one tensordict.
+:class:`BatchedSwarmEnv` sits on :class:`spin_envs.world.BatchedWorld` directly: one
+compiled array step advances every copy and agent, and the stacked ``(E, N, ·)`` arrays go
+into one tensordict with one conversion per step.
 
 Keys (batch size ``(E,)``, agent dimension ``N`` under ``"agents"``)::
 
@@ -15,8 +13,8 @@ Keys (batch size ``(E,)``, agent dimension ``N`` under ``"agents"``)::
     "done" / "terminated" / "truncated"  (E, 1) bool; terminated is always False
 
 With ``agent_credit=True`` agent ``i`` is credited for its own part of the team reward
-``R`` (:func:`credit_rewards`), so that its action is no longer drowned in the other
-agents' noise:
+``R`` (the scenario's :meth:`~spin_envs.scenarios.base.Scenario.agent_credit`), so that
+its action is no longer drowned in the other agents' noise:
 
 * Tracking, MultiGoal: ``R + (D − d_i) / (10·s)``, ``d_i`` the agent's distance to its
   nearest target and ``D`` their mean (the scenario's own ``D``); the mean over agents
@@ -28,6 +26,8 @@ agents' noise:
   gradient is that of the team reward, without the other agents' noise in ``R``.
   (Splitting ``H`` into Voronoi cells ``H_i`` instead rewards shrinking one's own cell,
   i.e. crowding, and made training worse; so did adding ``R`` to the difference.)
+  ``coverage_credit="centroid"`` pays each agent for being near its Voronoi cell's
+  centroid instead (Lloyd's descent direction).
 
 Seeding: episode ``j`` (counted over all copies, in reset order) is reset with the
 seed ``episode_seed_base + j``; :meth:`set_seed` sets the base, and
@@ -40,7 +40,6 @@ from typing import Any
 
 import numpy as np
 import torch
-from scipy.spatial import cKDTree
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
@@ -48,30 +47,33 @@ from torchrl.envs import EnvBase
 import spin_envs
 from mappo_training.config import COVERAGE_CREDITS
 from spin_envs.env import SwarmEnv
-from spin_envs.scenarios.base import nearest_distances
+from spin_envs.world import BatchedWorld
 from spin_policies.lloyd import voronoi_centroids
 
 
+def credit_rewards_batch(
+    world: BatchedWorld, team_reward: np.ndarray, coverage_credit: str = "difference"
+) -> np.ndarray:
+    """Per-agent rewards ``(E, N)`` for the current true state of every copy (see the module doc).
+
+    Args:
+        world: The batched world.
+        team_reward: ``(E,)`` team rewards of the step.
+        coverage_credit: ``"difference"`` or ``"centroid"`` (the latter only for a scenario
+            with a coverage lattice).
+    """
+    scenario, cfg = world.scenario, world.config
+    if coverage_credit == "centroid" and scenario.target_kind == "anchor":
+        lattice = scenario.lattice(cfg)
+        centroid = np.stack([voronoi_centroids(p, lattice) for p in world.positions])
+        gap = np.linalg.norm(world.positions - centroid, axis=2)
+        return team_reward[:, None] - gap / (10.0 * cfg.scale)
+    return np.asarray(scenario.agent_credit(world.positions, world.targets, team_reward, cfg))
+
+
 def credit_rewards(env: SwarmEnv, team_reward: float, coverage_credit: str = "difference") -> np.ndarray:
-    """Per-agent rewards ``(N,)`` for the current true state of ``env`` (see the module doc)."""
-    cfg, pos = env.config, env.positions
-    if env.scenario_name == "coverage":
-        if len(pos) < 2:
-            return np.full(len(pos), team_reward)
-        axis = np.linspace(0.0, cfg.arena_size, cfg.lloyd_lattice)
-        lattice = np.stack(np.meshgrid(axis, axis, indexing="ij"), axis=-1).reshape(-1, 2)
-        if coverage_credit == "centroid":
-            # Lloyd's descent direction: each agent is paid for being near its cell's centroid.
-            centroid = voronoi_centroids(pos, lattice)
-            return team_reward - np.linalg.norm(pos - centroid, axis=1) / (10.0 * cfg.scale)
-        dist, owner = cKDTree(pos).query(lattice, k=2)
-        h = np.mean(dist[:, 0] ** 2)
-        # Without agent i, its lattice points fall to their second-nearest agent.
-        gain = np.bincount(owner[:, 0], weights=dist[:, 1] ** 2 - dist[:, 0] ** 2, minlength=len(pos))
-        h_without = h + gain / len(lattice)
-        return (np.sqrt(h_without) - np.sqrt(h)) / (10.0 * cfg.scale)  # R − R_{−i} >= 0
-    d = nearest_distances(pos, env.targets)
-    return team_reward + (d.mean() - d) / (10.0 * cfg.scale)
+    """Per-agent rewards ``(N,)`` of a single env's current state (:func:`credit_rewards_batch` with ``E = 1``)."""
+    return credit_rewards_batch(env.unwrapped.world, np.array([team_reward]), coverage_credit)[0]
 
 
 class BatchedSwarmEnv(EnvBase):
@@ -81,7 +83,9 @@ class BatchedSwarmEnv(EnvBase):
         scenario: Env id or short scenario name (``"tracking"``, ``"coverage"``, ``"multi_goal"``).
         n_envs: Number of copies ``E`` (the batch size).
         seed: Base of the per-episode seeds (``None``: unseeded generators).
-        **overrides: Scenario config fields, passed to ``spin_envs.make`` (``n_agents=…``).
+        agent_credit: Give each agent its own share of the team reward (see the module doc).
+        coverage_credit: Coverage's credit, ``"difference"`` or ``"centroid"``.
+        **overrides: Scenario config fields (``n_agents=…``).
     """
 
     def __init__(
@@ -93,11 +97,13 @@ class BatchedSwarmEnv(EnvBase):
         coverage_credit: str = "difference",
         **overrides: Any,
     ) -> None:
-        if not isinstance(n_envs, int) or n_envs < 1:
+        if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
             raise ValueError(f"n_envs={n_envs!r} is invalid: expected an integer >= 1")
         super().__init__(batch_size=torch.Size([n_envs]), device="cpu")
-        self.copies: list[SwarmEnv] = [spin_envs.make(scenario, **overrides) for _ in range(n_envs)]
-        base = self.copies[0]
+        # A one-copy env describes the spaces; the copies themselves live in ``world``.
+        self.template: SwarmEnv = spin_envs.make(scenario, **overrides).unwrapped
+        base = self.template
+        self.world = BatchedWorld(base.scenario, base.config, n_envs)
         self.scenario_name = base.scenario_name
         self.n_envs = n_envs
         self.n_agents = base.config.n_agents
@@ -113,13 +119,12 @@ class BatchedSwarmEnv(EnvBase):
                 f"coverage_credit={coverage_credit!r} is invalid: expected one of {list(COVERAGE_CREDITS)}"
             )
         self.coverage_credit = coverage_credit
-        self._last_obs = np.zeros((n_envs, self.n_agents, self.obs_dim), np.float32)
         self._make_specs(base)
 
     @property
     def config(self) -> Any:
         """The scenario config shared by every copy."""
-        return self.copies[0].config
+        return self.world.config
 
     def _make_specs(self, base: SwarmEnv) -> None:
         e, n = self.n_envs, self.n_agents
@@ -163,21 +168,18 @@ class BatchedSwarmEnv(EnvBase):
 
     # -------------------------------------------------------------- reset/step
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
-        mask = None
+        copies = np.arange(self.n_envs)
         if tensordict is not None and "_reset" in tensordict.keys():
-            mask = tensordict.get("_reset").reshape(self.n_envs).numpy()
-        obs = self._last_obs.copy()  # copies that are not reset keep their current observation
-        state = np.empty((self.n_envs, self.state_dim), np.float32)
-        for k, env in enumerate(self.copies):
-            if mask is None or mask[k]:
-                obs[k] = env.reset_arrays(seed=self._next_seed())
-            state[k] = env.state()
-        self._last_obs = obs
+            copies = np.flatnonzero(tensordict.get("_reset").reshape(self.n_envs).numpy())
+        # Copies that are not reset keep their current observation.
+        obs = self.world.reset(copies, [self._next_seed() for _ in copies.tolist()])
         flags = torch.zeros(self.n_envs, 1, dtype=torch.bool)
         return TensorDict(
             {
-                "agents": TensorDict({"observation": torch.from_numpy(obs)}, batch_size=(self.n_envs, self.n_agents)),
-                "state": torch.from_numpy(state),
+                "agents": TensorDict(
+                    {"observation": torch.from_numpy(obs.copy())}, batch_size=(self.n_envs, self.n_agents)
+                ),
+                "state": torch.from_numpy(self.world.state()),
                 "done": flags,
                 "terminated": flags.clone(),
                 "truncated": flags.clone(),
@@ -187,23 +189,19 @@ class BatchedSwarmEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         actions = tensordict.get(("agents", "action")).detach().numpy()
-        obs = np.empty((self.n_envs, self.n_agents, self.obs_dim), np.float32)
-        state = np.empty((self.n_envs, self.state_dim), np.float32)
-        reward = np.empty((self.n_envs, self.n_agents), np.float32)
-        truncated = np.empty(self.n_envs, bool)
-        for k, env in enumerate(self.copies):
-            obs[k], team_reward, truncated[k] = env.step_arrays(actions[k])
-            reward[k] = credit_rewards(env, team_reward, self.coverage_credit) if self.agent_credit else team_reward
-            state[k] = env.state()
-        self._last_obs = obs
-        trunc = torch.from_numpy(truncated).unsqueeze(-1)
-        team = torch.from_numpy(reward).unsqueeze(-1)
+        obs, team_reward, truncated = self.world.step(actions)
+        if self.agent_credit:
+            reward = credit_rewards_batch(self.world, team_reward, self.coverage_credit).astype(np.float32)
+        else:
+            reward = np.repeat(team_reward.astype(np.float32)[:, None], self.n_agents, axis=1)
+        trunc = torch.from_numpy(truncated.copy()).unsqueeze(-1)
         return TensorDict(
             {
                 "agents": TensorDict(
-                    {"observation": torch.from_numpy(obs), "reward": team}, batch_size=(self.n_envs, self.n_agents)
+                    {"observation": torch.from_numpy(obs.copy()), "reward": torch.from_numpy(reward).unsqueeze(-1)},
+                    batch_size=(self.n_envs, self.n_agents),
                 ),
-                "state": torch.from_numpy(state),
+                "state": torch.from_numpy(self.world.state()),
                 "done": trunc.clone(),
                 "terminated": torch.zeros_like(trunc),
                 "truncated": trunc,
@@ -213,9 +211,9 @@ class BatchedSwarmEnv(EnvBase):
 
     # --------------------------------------------------------------- evaluation
     def task_metrics(self) -> np.ndarray:
-        """``(E,)`` primary task metric of each copy's true state (SPEC §3)."""
-        return np.array([env.task_metric() for env in self.copies])
+        """``(E,)`` primary task metric of each copy's true state."""
+        return self.world.task_metric()
 
     def positions(self) -> np.ndarray:
         """``(E, N, 2)`` true positions of every copy."""
-        return np.stack([env.positions for env in self.copies])
+        return self.world.positions.copy()

@@ -16,19 +16,25 @@ from __future__ import annotations
 
 import csv
 import json
-import random
 import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from tensordict.nn import set_composite_lp_aggregate
 from torchrl.collectors import Collector
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
 from mappo_training.batched_env import BatchedSwarmEnv
-from mappo_training.checkpoint import CheckpointError, check_compatible, load_checkpoint, save_checkpoint
+from mappo_training.checkpoint import (
+    CheckpointError,
+    capture_rng_state,
+    check_compatible,
+    load_checkpoint,
+    load_module_state,
+    restore_rng_state,
+    save_checkpoint,
+)
 from mappo_training.config import TrainConfig
 from mappo_training.evaluate import evaluate_net
 from mappo_training.networks import (
@@ -96,7 +102,7 @@ class Trainer:
             n_agents=cfg.n_agents,
             max_cycles=cfg.max_cycles,
         )
-        self.env_info = env_info_of(self.env.copies[0])
+        self.env_info = env_info_of(self.env.template)
         self.actor_net = actor_net(
             self.env_info, cfg.actor_cells, cfg.actor_depth, cfg.initial_scale, features=cfg.actor_features
         )
@@ -153,7 +159,7 @@ class Trainer:
             # Iteration i plays episodes i·E … i·E + E − 1 (the collector has already reset the
             # copies for the next iteration when we save), so a resumed collector starts here.
             "episode_counter": self.iteration * self.config.n_envs,
-            "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()},
+            "rng": capture_rng_state(),
             "eval": self.last_eval,
         }
 
@@ -165,19 +171,17 @@ class Trainer:
         """Load networks, optimiser, progress and RNG states from a training checkpoint."""
         if payload["kind"] != "train":
             raise CheckpointError("cannot resume from a policy-only checkpoint: it holds no critic or optimiser")
-        check_compatible(payload, self.config.scenario, self.config.n_agents, self.env_info["obs_dim"])
-        self.actor_net.load_state_dict(payload["actor"])
-        self.critic.module.load_state_dict(payload["critic"])
-        self.optimizer.load_state_dict(payload["optimizer"])
+        where = f"checkpoint {self.checkpoint_path}"
+        check_compatible(payload, self.config.scenario, self.config.n_agents, self.env_info["obs_dim"], where=where)
+        load_module_state(self.actor_net, payload["actor"], where, "actor")
+        load_module_state(self.critic.module, payload["critic"], where, "critic")
+        load_module_state(self.optimizer, payload["optimizer"], where, "optimiser")
         self.iteration = int(payload["iteration"])
         self.frames = int(payload["frames"])
         self.wall_s = float(payload.get("wall_s", 0.0))
         self.last_eval = payload.get("eval")
         self.env.episode_counter = int(payload["episode_counter"])
-        rng = payload["rng"]
-        torch.set_rng_state(rng["torch"])
-        np.random.set_state(rng["numpy"])
-        random.setstate(rng["python"])
+        restore_rng_state(payload["rng"])
 
     # ---------------------------------------------------------------- training
     def _lr_at(self, frames: int) -> float:
@@ -349,6 +353,45 @@ class _CsvLog:
             )
 
 
+class RunFolderError(CheckpointError):
+    """Training would damage a run folder, or a resume would not continue the run in it."""
+
+
+def _require_empty(out_dir: Path) -> None:
+    """Refuse to start a fresh run where it would overwrite files (before anything is written)."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise RunFolderError(f"out_dir {out_dir} is a file, not a folder")
+    entries = sorted(p.name for p in out_dir.iterdir()) if out_dir.is_dir() else []
+    if entries:
+        shown = ", ".join(entries[:5]) + (", ..." if len(entries) > 5 else "")
+        raise RunFolderError(
+            f"out_dir {out_dir} is not empty ({shown}); a new run would overwrite its checkpoint and logs. "
+            "Continue the run there with resume (--resume), or train into a new or empty folder"
+        )
+
+
+def _resumed_config(saved: TrainConfig, config: TrainConfig, where: Path, done_iterations: int) -> TrainConfig:
+    """``saved`` with the new ``total_frames``; any other difference from ``config`` is refused."""
+    if saved.scenario != config.scenario:
+        raise RunFolderError(f"{where} is a {saved.scenario} run; cannot resume it as {config.scenario}")
+    asked, have = config.to_dict(), saved.to_dict()
+    differ = [k for k in have if k != "total_frames" and asked[k] != have[k]]
+    if differ:
+        changes = ", ".join(f"{k}={asked[k]!r} (the run has {have[k]!r})" for k in differ)
+        raise RunFolderError(
+            f"{where}: resume continues that run as it was configured and cannot change {changes}; "
+            "start a new run in another folder instead"
+        )
+    target = saved.replace(total_frames=config.total_frames)
+    if target.n_iterations < done_iterations:
+        raise RunFolderError(
+            f"{where} has done {done_iterations} iterations ({done_iterations * saved.frames_per_batch} frames); "
+            f"total_frames={config.total_frames} is below that and a run cannot be shortened: ask for at least "
+            f"{done_iterations * saved.frames_per_batch} frames"
+        )
+    return target
+
+
 def train(
     config: TrainConfig,
     out_dir: str | Path,
@@ -359,26 +402,25 @@ def train(
     """Train (or resume) a MAPPO run.
 
     Args:
-        config: Run configuration. On resume the checkpoint's config is used, except
-            ``total_frames``, which is taken from ``config`` (so a run can be extended).
-        out_dir: Folder for ``checkpoint.pt`` and the logs.
+        config: Run configuration. On resume it must equal the checkpoint's, except
+            ``total_frames`` (the new total, so a run can be extended; not below what is done).
+        out_dir: Folder for ``checkpoint.pt`` and the logs; a fresh run needs it new or empty.
         resume: Continue from ``out_dir/checkpoint.pt`` (its iteration, optimiser and RNG states).
         progress: Show a tqdm bar.
         stop_after_iterations: See :meth:`Trainer.run`.
 
     Raises:
-        CheckpointError: on resume, if the checkpoint is missing, corrupt, or for another
-            scenario or ``N``.
+        RunFolderError: before anything is written, for a fresh run into a non-empty folder, or
+            a resume with another scenario, another config field or fewer frames than done.
+        CheckpointError: on resume, if the checkpoint is missing, unsafe, corrupt or for another env.
     """
+    out = Path(out_dir)
     if resume:
-        payload = load_checkpoint(Path(out_dir) / CHECKPOINT_NAME)
+        payload = load_checkpoint(out / CHECKPOINT_NAME)
         saved = TrainConfig.from_dict(payload["config"])
-        if saved.scenario != config.scenario:
-            raise CheckpointError(
-                f"{Path(out_dir) / CHECKPOINT_NAME} is a {saved.scenario} run; cannot resume it as {config.scenario}"
-            )
-        trainer = Trainer(saved.replace(total_frames=config.total_frames), out_dir)
+        trainer = Trainer(_resumed_config(saved, config, out / CHECKPOINT_NAME, payload["iteration"]), out)
         trainer.restore(payload)
     else:
-        trainer = Trainer(config, out_dir)
+        _require_empty(out)
+        trainer = Trainer(config, out)
     return trainer.run(progress=progress, stop_after_iterations=stop_after_iterations)

@@ -140,8 +140,7 @@ def observe(
     """
     e, n, m = positions.shape[0], positions.shape[1], targets.shape[1]
     obs = np.empty((e, n, obs_dim(m, cfg.k_max)), np.float32) if out is None else out
-    index, mask = peers(positions, cfg)
-    kernels.fill_observations(positions, velocities, targets, index, mask, obs)
+    kernels.observe(positions, velocities, targets, cfg.sense_radius, cfg.k_max, cfg.arena_size, obs)
     return obs
 
 

@@ -28,6 +28,8 @@ DENSE_MAX = 64
 PUSH_TOLERANCE = 1e-6
 
 _jit = numba.njit(cache=True, nogil=True)
+#: Small helpers of the inner loops are inlined at numba's level, not left to LLVM.
+_inline = numba.njit(cache=True, nogil=True, inline="always")
 
 
 # ------------------------------------------------------------------ dynamics
@@ -136,14 +138,24 @@ def _push_pair(x, v, a, b, gap, limit, factor, side, moved):  # pragma: no cover
     return True
 
 
+@_inline
+def _may_push(x, a, b, reach2):  # pragma: no cover - compiled
+    # A cheap squared-distance test first: ``hypot`` costs ~30× more, and a pair whose d²
+    # clears ``limit²`` by a relative 1e−9 is beyond ``limit`` whatever the rounding.
+    dx = x[a, 0] - x[b, 0]
+    dy = x[a, 1] - x[b, 1]
+    return dx * dx + dy * dy < reach2
+
+
 @_jit
 def _sequential_dense(x, v, gap, limit, factor, side, sweeps, moved):  # pragma: no cover - compiled
     n = x.shape[0]
+    reach2 = limit * limit * (1.0 + 1e-9)
     for _ in range(sweeps):
         pushed = False
         for a in range(n - 1):
             for b in range(a + 1, n):
-                if _push_pair(x, v, a, b, gap, limit, factor, side, moved):
+                if _may_push(x, a, b, reach2) and _push_pair(x, v, a, b, gap, limit, factor, side, moved):
                     pushed = True
         if not pushed:
             return
@@ -169,6 +181,7 @@ def _sequential_grid(x, v, gap, limit, factor, side, sweeps, moved):  # pragma: 
     # moved more than ``slack`` in total; otherwise the sweep is redone with a wider slack.
     n = x.shape[0]
     slack = gap
+    reach2 = limit * limit * (1.0 + 1e-9)
     out = np.empty(n, np.int64)
     for _ in range(sweeps):
         while True:
@@ -180,7 +193,8 @@ def _sequential_grid(x, v, gap, limit, factor, side, sweeps, moved):  # pragma: 
             for a in range(n - 1):
                 count = _later_candidates(a, cx, cy, start, members, width, out)
                 for k in range(count):
-                    if _push_pair(x, v, a, out[k], gap, limit, factor, side, moved):
+                    b = out[k]
+                    if _may_push(x, a, b, reach2) and _push_pair(x, v, a, b, gap, limit, factor, side, moved):
                         pushed = True
             top = _two_largest_sum(moved)
             if top <= slack:
@@ -324,7 +338,7 @@ def exclusion_vectorized(pos, vel, gap, factor, side, wall_bounce, sweeps):  # p
 
 
 # --------------------------------------------------------------- observations
-@_jit
+@_inline
 def _insert(d2, j, best_d2, best_j, count, k):  # pragma: no cover - compiled
     """Insert peer ``j`` at squared distance ``d2`` into the sorted top-``k`` lists; returns the new count."""
     if count < k:
@@ -340,6 +354,38 @@ def _insert(d2, j, best_d2, best_j, count, k):  # pragma: no cover - compiled
         q -= 1
     best_d2[q] = d2
     best_j[q] = j
+    return count
+
+
+@_jit
+def _select_dense(p, i, r2, k, best_d2, best_j):  # pragma: no cover - compiled
+    """Top-``k`` peers of agent ``i`` among all agents of one copy ``p`` ``(N, 2)``; returns the count."""
+    count = 0
+    xi, yi = p[i, 0], p[i, 1]
+    for j in range(p.shape[0]):
+        dx = p[j, 0] - xi
+        dy = p[j, 1] - yi
+        d2 = dx * dx + dy * dy
+        if d2 <= r2 and j != i:
+            count = _insert(d2, j, best_d2, best_j, count, k)
+    return count
+
+
+@_jit
+def _select_grid(p, i, r2, k, best_d2, best_j, cx, cy, start, members, width):  # pragma: no cover - compiled
+    """Top-``k`` peers of agent ``i`` among the agents of the 3 × 3 cells around its own; returns the count."""
+    count = 0
+    xi, yi = p[i, 0], p[i, 1]
+    for gx in range(max(cx[i] - 1, 0), min(cx[i] + 2, width)):
+        for gy in range(max(cy[i] - 1, 0), min(cy[i] + 2, width)):
+            c = gx * width + gy
+            for q in range(start[c], start[c + 1]):
+                j = members[q]
+                dx = p[j, 0] - xi
+                dy = p[j, 1] - yi
+                d2 = dx * dx + dy * dy
+                if d2 <= r2 and j != i:
+                    count = _insert(d2, j, best_d2, best_j, count, k)
     return count
 
 
@@ -360,74 +406,73 @@ def nearest_peers(pos, radius, k, side, index, mask):  # pragma: no cover - comp
     mask[:] = False
     if k == 0 or n < 2:
         return
-    cand = np.empty(n, np.int64)
     for e in range(pos.shape[0]):
         p = pos[e]
-        dense = n <= DENSE_MAX
-        if not dense:
+        if n <= DENSE_MAX:
+            for i in range(n):
+                count = _select_dense(p, i, r2, k, best_d2, best_j)
+                for q in range(count):
+                    index[e, i, q] = best_j[q]
+                    mask[e, i, q] = True
+        else:
             cx, cy, start, members, width = _build_grid(p, radius, side)
-        for i in range(n):
-            count = 0
-            if dense:
-                for j in range(n):
-                    if j != i:
-                        dx = p[j, 0] - p[i, 0]
-                        dy = p[j, 1] - p[i, 1]
-                        d2 = dx * dx + dy * dy
-                        if d2 <= r2:
-                            count = _insert(d2, j, best_d2, best_j, count, k)
-            else:
-                m = 0
-                for gx in range(max(cx[i] - 1, 0), min(cx[i] + 2, width)):
-                    for gy in range(max(cy[i] - 1, 0), min(cy[i] + 2, width)):
-                        c = gx * width + gy
-                        for q in range(start[c], start[c + 1]):
-                            cand[m] = members[q]
-                            m += 1
-                for q in range(m):
-                    j = cand[q]
-                    if j != i:
-                        dx = p[j, 0] - p[i, 0]
-                        dy = p[j, 1] - p[i, 1]
-                        d2 = dx * dx + dy * dy
-                        if d2 <= r2:
-                            count = _insert(d2, j, best_d2, best_j, count, k)
-            for q in range(count):
-                index[e, i, q] = best_j[q]
-                mask[e, i, q] = True
+            for i in range(n):
+                count = _select_grid(p, i, r2, k, best_d2, best_j, cx, cy, start, members, width)
+                for q in range(count):
+                    index[e, i, q] = best_j[q]
+                    mask[e, i, q] = True
 
 
 @_jit
-def fill_observations(pos, vel, tgt, index, mask, obs):  # pragma: no cover - compiled
-    """Write observations ``(E, N, 4 + 2M + 3k)`` float32 from the state and the peer lists.
+def _write_agent(pos, vel, tgt, e, i, count, best_j, k, obs):  # pragma: no cover - compiled
+    m = tgt.shape[1]
+    t_end = 4 + 2 * m
+    x, y = pos[e, i, 0], pos[e, i, 1]
+    obs[e, i, 0] = x
+    obs[e, i, 1] = y
+    obs[e, i, 2] = vel[e, i, 0]
+    obs[e, i, 3] = vel[e, i, 1]
+    for q in range(m):
+        obs[e, i, 4 + 2 * q] = tgt[e, q, 0] - x
+        obs[e, i, 5 + 2 * q] = tgt[e, q, 1] - y
+    for q in range(k):
+        if q < count:
+            j = best_j[q]
+            obs[e, i, t_end + 2 * q] = pos[e, j, 0] - x
+            obs[e, i, t_end + 2 * q + 1] = pos[e, j, 1] - y
+            obs[e, i, t_end + 2 * k + q] = 1.0
+        else:
+            obs[e, i, t_end + 2 * q] = 0.0
+            obs[e, i, t_end + 2 * q + 1] = 0.0
+            obs[e, i, t_end + 2 * k + q] = 0.0
+
+
+@_jit
+def observe(pos, vel, tgt, radius, k, side, obs):  # pragma: no cover - compiled
+    """Write observations ``(E, N, 4 + 2M + 3k)`` float32 of every copy.
 
     Layout per agent: own position (2), own velocity (2), targets relative to the agent
-    (2M), relative positions of the peer slots (2k, zero where empty), peer mask (k).
+    (2M), relative positions of the ``k`` nearest peers within ``radius`` (inclusive;
+    nearest first, ties by index; zero in empty slots) (2k), peer mask (k).
     """
-    m = tgt.shape[1]
-    k = index.shape[2]
-    t_end = 4 + 2 * m
+    n = pos.shape[1]
+    r2 = radius * radius
+    best_d2 = np.empty(max(k, 1))
+    best_j = np.empty(max(k, 1), np.int64)
     for e in range(pos.shape[0]):
-        for i in range(pos.shape[1]):
-            x, y = pos[e, i, 0], pos[e, i, 1]
-            o = obs[e, i]
-            o[0] = x
-            o[1] = y
-            o[2] = vel[e, i, 0]
-            o[3] = vel[e, i, 1]
-            for q in range(m):
-                o[4 + 2 * q] = tgt[e, q, 0] - x
-                o[5 + 2 * q] = tgt[e, q, 1] - y
-            for q in range(k):
-                if mask[e, i, q]:
-                    j = index[e, i, q]
-                    o[t_end + 2 * q] = pos[e, j, 0] - x
-                    o[t_end + 2 * q + 1] = pos[e, j, 1] - y
-                    o[t_end + 2 * k + q] = 1.0
-                else:
-                    o[t_end + 2 * q] = 0.0
-                    o[t_end + 2 * q + 1] = 0.0
-                    o[t_end + 2 * k + q] = 0.0
+        p = pos[e]
+        if k == 0 or n < 2:
+            for i in range(n):
+                _write_agent(pos, vel, tgt, e, i, 0, best_j, k, obs)
+        elif n <= DENSE_MAX:
+            for i in range(n):
+                count = _select_dense(p, i, r2, k, best_d2, best_j)
+                _write_agent(pos, vel, tgt, e, i, count, best_j, k, obs)
+        else:
+            cx, cy, start, members, width = _build_grid(p, radius, side)
+            for i in range(n):
+                count = _select_grid(p, i, r2, k, best_d2, best_j, cx, cy, start, members, width)
+                _write_agent(pos, vel, tgt, e, i, count, best_j, k, obs)
 
 
 # ------------------------------------------------------------------ lattices

@@ -105,7 +105,9 @@ class SwarmVectorEnv(VectorEnv):
         copies = np.flatnonzero(mask)
         if seed is None:
             seeds: list[int | None] = [None] * self.num_envs
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        elif isinstance(seed, bool):  # an int subclass, but never meant as a seed
+            raise TypeError(f"seed={seed!r} is invalid: expected an int, one seed per copy, or None")
+        elif isinstance(seed, (int, np.integer)):
             seeds = [int(seed) + e for e in range(self.num_envs)]
         else:
             seeds = list(seed)
