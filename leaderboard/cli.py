@@ -235,11 +235,16 @@ def build_parser() -> argparse.ArgumentParser:
         else:
             _add_sweep_flags(p, name)
         _add_run_flags(p, name)
-    parser.epilog += "\n\n" + _flag_help(
-        sub.choices["run"], "flags of 'run' (stress, robustness, scaling and diagnostics take the same)"
-    )
-    parser.epilog += "\n\n" + _flag_help(
-        sub.choices["tensor-bench"], "flags of 'tensor-bench' (and --out, --no-progress, --no-figures)", "what to run"
+    parser.epilog = (
+        (parser.epilog or "")
+        + "\n\n"
+        + _flag_help(sub.choices["run"], "flags of 'run' (stress, robustness, scaling and diagnostics take the same)")
+        + "\n\n"
+        + _flag_help(
+            sub.choices["tensor-bench"],
+            "flags of 'tensor-bench' (and --out, --no-progress, --no-figures)",
+            "what to run",
+        )
     )
     return parser
 

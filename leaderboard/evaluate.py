@@ -214,7 +214,7 @@ def rollout(env: Any, policy: Any, seed: int, steps: int | None = None, who: str
 
 def score(
     run: Rollout,
-    scenario: str,
+    scenario: M.Scenario,
     arena_size: float = 100.0,
     sense_radius: float = 15.0,
     k_max: int = 8,
@@ -339,7 +339,7 @@ def evaluate(
     base = env.unwrapped
     horizon = int(base.max_cycles)
     if isinstance(policy, str) or callable(policy) and not hasattr(policy, "act"):
-        who = name or (policy if isinstance(policy, str) else getattr(policy, "__qualname__", "factory"))
+        who = name or (policy if isinstance(policy, str) else str(getattr(policy, "__qualname__", "factory")))
         policy = build_policy(policy, env, policy_options)
     else:
         who = name or type(policy).__name__

@@ -93,9 +93,11 @@ def nearest_agent(points: ArrayLike, positions: ArrayLike) -> tuple[NDArray[np.f
     pts = _points("points", points)
     pos = _points("positions", positions)
     k = min(pos.shape[0], _TIE_CANDIDATES)
-    dist, idx = cKDTree(pos).query(pts, k=k)
+    dist_q, idx_q = cKDTree(pos).query(pts, k=k)
+    # A query of (P, 2) points always returns arrays; the scalar case is for a single point.
+    dist, idx = np.asarray(dist_q, dtype=np.float64), np.asarray(idx_q, dtype=np.intp)
     if k == 1:
-        return dist, idx.astype(np.intp)
+        return dist, idx
     tied = dist <= dist[:, :1]
     chosen = np.where(tied, idx, pos.shape[0]).min(axis=1)
     return dist[:, 0], chosen.astype(np.intp)
@@ -311,7 +313,7 @@ def min_pairwise_distance(positions: ArrayLike) -> float:
     if pos.shape[0] < 2:
         return float("inf")
     dist, _ = cKDTree(pos).query(pos, k=2)
-    return float(dist[:, 1].min())
+    return float(np.asarray(dist)[:, 1].min())
 
 
 def overlap_count(positions: ArrayLike, min_distance: float = 4.0, tol: float = 1e-6) -> int:

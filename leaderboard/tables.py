@@ -207,11 +207,11 @@ def stress_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list
         for s in present:
             sub = [r for r in g if r["scenario"] == s]
             for col, metric, with_std in _STRESS_COLUMNS[s]:
-                mean, std = _stat(sub, metric) if sub else (None, None)
-                row_md[col] = None if mean is None else (_pm(mean, std) if with_std else round(mean, 2))
-                row_csv[col] = mean
+                stat = _stat(sub, metric) if sub else None  # (mean, std); None: no run of this scenario
+                row_md[col] = None if stat is None else (_pm(*stat) if with_std else round(stat[0], 2))
+                row_csv[col] = None if stat is None else stat[0]
                 if with_std:
-                    row_csv[f"{col} std"] = std
+                    row_csv[f"{col} std"] = None if stat is None else stat[1]
         md.append(row_md)
         csv.append(row_csv)
         ref = paper.get((n, display_name(g[0]["policy"])))

@@ -47,6 +47,10 @@ VALUE_KEY = ("agents", "state_value")
 class FixedScale(nn.Module):
     """``y = (x − offset) / scale`` with constant buffers of shape ``(features,)``."""
 
+    # Buffers, declared so that type checkers see tensors (nn.Module.__getattr__ is untyped).
+    offset: torch.Tensor
+    scale: torch.Tensor
+
     def __init__(self, offset: np.ndarray, scale: np.ndarray) -> None:
         super().__init__()
         self.register_buffer("offset", torch.as_tensor(offset, dtype=torch.float32))
@@ -65,6 +69,8 @@ class CentroidFeature(nn.Module):
     holds no point gets 0. Vectorised over every leading dimension, so it runs inside the
     actor on collection steps and PPO minibatches alike.
     """
+
+    points: torch.Tensor  # (Q, 2) buffer, declared for type checkers
 
     def __init__(self, arena_size: float, lattice: int) -> None:
         super().__init__()
@@ -136,7 +142,9 @@ class CriticNet(nn.Module):
         tgt = state[..., 4 * n : 4 * n + 2 * m].unflatten(-1, (1, m, 2))
         rel = ((tgt - pos) / self.rel_scale).flatten(-3)
         features = torch.cat([self.scale_state(state), rel], dim=-1)
-        if self.per_agent:
+        if self.scale_obs is not None:  # per_agent
+            if obs is None:
+                raise ValueError("obs=None is invalid for a per-agent critic: expected observations (…, N, obs_dim)")
             features = features.unsqueeze(-2).expand(*features.shape[:-1], n, features.shape[-1])
             return self.mlp(torch.cat([features, self.scale_obs(obs)], dim=-1))
         value = self.mlp(features)

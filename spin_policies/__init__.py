@@ -8,7 +8,7 @@ trained checkpoint through ``mappo_training`` (torch is imported only then).
 from __future__ import annotations
 
 import importlib
-from typing import Any
+from typing import Any, Protocol
 
 from spin_policies.base import JointView, Policy, PolicyContext, joint_view
 
@@ -24,7 +24,14 @@ POLICIES: dict[str, tuple[str, str]] = {
 }
 
 
-def policy_class(name: str) -> type:
+class PolicyClass(Protocol):
+    """A registered policy class. Constructors differ (MAPPO takes a checkpoint); ``for_env`` is common."""
+
+    def for_env(self, env: Any, **overrides: Any) -> Policy:
+        """Build the policy for ``env``; ``overrides`` are fields of its config dataclass."""
+
+
+def policy_class(name: str) -> PolicyClass:
     """The class registered under ``name``."""
     if name not in POLICIES:
         raise ValueError(f"unknown policy {name!r}: expected one of {sorted(POLICIES)}")
@@ -52,4 +59,4 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module 'spin_policies' has no attribute {name!r}")
 
 
-__all__ = ["POLICIES", "JointView", "Policy", "PolicyContext", "joint_view", "make", "policy_class"]
+__all__ = ["POLICIES", "JointView", "Policy", "PolicyClass", "PolicyContext", "joint_view", "make", "policy_class"]

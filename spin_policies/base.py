@@ -246,13 +246,13 @@ class BasePolicy:
 
     def act_array(self, obs: NDArray[np.floating]) -> FloatArray:
         """Stacked observations ``(N, obs_dim)`` → actions ``(N, 5)`` in ``[0, 1]``."""
-        obs = np.asarray(obs, dtype=np.float64)
-        if obs.shape != (self.context.n_agents, self.context.obs_dim):
+        stacked = np.asarray(obs, dtype=np.float64)
+        if stacked.shape != (self.context.n_agents, self.context.obs_dim):
             raise ValueError(
-                f"observations have shape {obs.shape}: this policy was built for {self.context.scenario} "
+                f"observations have shape {stacked.shape}: this policy was built for {self.context.scenario} "
                 f"with N={self.context.n_agents} (expected ({self.context.n_agents}, {self.context.obs_dim}))"
             )
-        actions, self._distribution = self._act(view_from_array(obs, self.context))
+        actions, self._distribution = self._act(view_from_array(stacked, self.context))
         return np.clip(actions, 0.0, 1.0)
 
     def behaviour_distribution(self) -> FloatArray | None:

@@ -282,9 +282,9 @@ class LocalCbbaPolicy(CbbaPolicy):
         win_bid = np.full((n, s), -np.inf)  # agent i's belief of each slot's winning bid
         winner = np.full((n, s), n, dtype=np.intp)  # ... and of its winner (n: nobody)
         if self._held is not None and len(self._held) == n:
-            held = self._held >= 0
-            win_bid[agents[held], self._held[held]] = bid[agents[held], self._held[held]]
-            winner[agents[held], self._held[held]] = agents[held]
+            holding = self._held >= 0
+            win_bid[agents[holding], self._held[holding]] = bid[agents[holding], self._held[holding]]
+            winner[agents[holding], self._held[holding]] = agents[holding]
         for _ in range(self.config.consensus_rounds):
             # Auction: an agent holding nothing bids on the best slot it can win.
             holds = (winner == agents[:, None]).any(axis=1)

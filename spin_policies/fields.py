@@ -29,7 +29,8 @@ Method = Literal["auto", "dense", "pairs", "mesh"]
 DENSE_MAX = 2048
 
 
-def _weights(r: FloatArray, length: float) -> FloatArray:
+def _weights(r: FloatArray, length: float) -> tuple[FloatArray, FloatArray]:
+    """Kernel weights ``exp(-d / length) / max(d, 1)`` and distances ``d`` of offsets ``r (..., 2)``, both ``(...)``."""
     d = np.sqrt(np.einsum("...k,...k->...", r, r))
     return np.exp(-d / length) / np.maximum(d, 1.0), d
 

@@ -120,13 +120,22 @@ def reconcile_batched(
     return rho
 
 
-def reconcile(rho_cliques: ArrayLike, amplitude: ArrayLike, **kwargs: float) -> CArray:
+def reconcile(
+    rho_cliques: ArrayLike,
+    amplitude: ArrayLike,
+    *,
+    max_iter: int = 24,
+    tol: float = 1e-6,
+    weight_floor: float = 1e-6,
+) -> CArray:
     """One agent's reconciliation (see :func:`reconcile_batched`).
 
     Args:
         rho_cliques: (C, d, d) densities of the agent's cliques.
         amplitude: (d,) the agent's current amplitudes.
-        **kwargs: ``max_iter``, ``tol``, ``weight_floor`` as in :func:`reconcile_batched`.
+        max_iter: iteration cap, as in :func:`reconcile_batched`.
+        tol: stopping tolerance on ``max D_c`` and on the step.
+        weight_floor: lower bound on ``D_c`` in the weights.
 
     Returns:
         (d, d) reconciled density.
@@ -134,7 +143,9 @@ def reconcile(rho_cliques: ArrayLike, amplitude: ArrayLike, **kwargs: float) -> 
     rc = _check_square("rho_cliques", rho_cliques)
     if rc.ndim != 3:
         raise ValueError(f"rho_cliques must have shape (C, d, d), got {rc.shape}")
-    return reconcile_batched(rc[None], np.asarray(amplitude)[None], **kwargs)[0]
+    return reconcile_batched(
+        rc[None], np.asarray(amplitude)[None], max_iter=max_iter, tol=tol, weight_floor=weight_floor
+    )[0]
 
 
 def amplitudes_from_density(rho: ArrayLike, amplitudes: ArrayLike) -> CArray:

@@ -47,7 +47,9 @@ def knn_within(positions: FloatArray, radius: float, k: int) -> tuple[IntArray, 
         index[:, :kk] = order
         mask[:, :kk] = np.take_along_axis(d2, order, axis=1) <= radius * radius
     else:
-        dist, idx = cKDTree(positions).query(positions, k=kk + 1, distance_upper_bound=radius)
+        dist_q, idx_q = cKDTree(positions).query(positions, k=kk + 1, distance_upper_bound=radius)
+        # Arrays for an (N, 2) query; the stubs' scalar case is for a single point.
+        dist, idx = np.asarray(dist_q), np.asarray(idx_q)
         found = np.isfinite(dist[:, 1:])
         index[:, :kk] = np.where(found, idx[:, 1:], 0)
         mask[:, :kk] = found
