@@ -1,6 +1,7 @@
-"""Goal assignment shared by SPIN and the classical baselines (SPEC §5 stage 1, §6).
+"""Goal assignment shared by SPIN and the classical baselines (docs/spin.md, docs/baselines.md).
 
-Three geometric rules turn the scenario's targets into one goal point per agent:
+Three geometric rules turn the scenario's targets into one goal point per agent;
+:func:`assign_goals` picks the rule from what the targets are (``Scenario.target_kind``):
 
 * :func:`tracking_ring`: agent ``i`` holds the slot ``target + r·(cos 2πi/N, sin 2πi/N)``.
 * :func:`ring_slots_multigoal`: every agent goes to its nearest goal ``g``; among the
@@ -9,6 +10,9 @@ Three geometric rules turn the scenario's targets into one goal point per agent:
 * :func:`ranked_anchor_goals`: anchors are ranked by their coverage gap (distance to
   the nearest agent, largest first, ties to the lower anchor index) and agent ``i``
   takes ranked anchor ``i mod M``.
+
+Points to follow (``"target"``) and points to split over (``"goal"``) take ring slots
+(with one point, the ring around it); anchors of a coverage task take the ranking.
 
 **Per-agent target estimates.** Every agent reads the targets from its own
 observation, so a policy holds ``(N, M, 2)`` estimates (``JointView.targets``); with
@@ -24,6 +28,9 @@ matrices are ``N×M`` with ``M`` small.
 """
 
 from __future__ import annotations
+
+import math
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,8 +53,23 @@ def consensus(targets: FloatArray) -> FloatArray:
     if t.ndim == 2:
         return t
     if t.ndim == 3:
-        return np.median(t, axis=0)
+        return _median_over_agents(t)
     raise ValueError(f"targets has shape {t.shape}: expected (M, 2) or (N, M, 2)")
+
+
+def _median_over_agents(t: FloatArray) -> FloatArray:
+    """``np.median(t, axis=0)`` of ``(N, M, 2)`` estimates, bit for bit, without its per-call overhead.
+
+    The same partition and the same mean of the two middle values (``(a + b)·0.5`` rounds
+    exactly like ``np.mean`` of two numbers); ``np.median``'s own bookkeeping costs more than
+    the work at the swarm sizes SPIN runs every step.
+    """
+    n = len(t)
+    half = n // 2
+    if n % 2:
+        return np.partition(t, half, axis=0)[half]
+    part = np.partition(t, (half - 1, half), axis=0)
+    return (part[half - 1] + part[half]) * 0.5
 
 
 def _own_estimate(targets: FloatArray, index: IntArray) -> FloatArray:
@@ -89,7 +111,10 @@ def anchor_ranking(positions: FloatArray, anchors: FloatArray) -> IntArray:
 
 def ranked_anchor_indices(positions: FloatArray, anchors: FloatArray) -> IntArray:
     """The anchor index ``(N,)`` each agent takes: ranked anchor ``i mod M``."""
-    x, a = _check_inputs(positions, anchors, "anchors")
+    return _ranked_anchor_indices(*_check_inputs(positions, anchors, "anchors"))
+
+
+def _ranked_anchor_indices(x: FloatArray, a: FloatArray) -> IntArray:
     order = anchor_ranking(x, consensus(a))
     return order[np.arange(len(x)) % len(order)]
 
@@ -106,7 +131,7 @@ def ranked_anchor_goals(positions: FloatArray, anchors: FloatArray) -> FloatArra
         goals: ``(N, 2)``.
     """
     x, a = _check_inputs(positions, anchors, "anchors")
-    return _own_estimate(a, ranked_anchor_indices(x, a))
+    return _own_estimate(a, _ranked_anchor_indices(x, a))
 
 
 def nearest_goal_ranks(positions: FloatArray, goals: FloatArray) -> tuple[IntArray, IntArray, IntArray]:
@@ -144,7 +169,7 @@ def ring_slots_multigoal(positions: FloatArray, goals: FloatArray, radius: float
         slots: ``(N, 2)``.
     """
     x, g = _check_inputs(positions, goals, "goals")
-    if not np.isfinite(radius) or radius < 0:
+    if not math.isfinite(radius) or radius < 0:
         raise ValueError(f"radius={radius!r} is invalid: expected a finite number >= 0")
     nearest, rank, count = nearest_goal_ranks(x, consensus(g))
     angle = 2.0 * np.pi * rank / count
@@ -164,16 +189,50 @@ def tracking_ring(target: FloatArray, n: int, radius: float) -> FloatArray:
     """
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"n={n!r} is invalid: expected an integer >= 1")
-    if not np.isfinite(radius) or radius < 0:
+    if not math.isfinite(radius) or radius < 0:
         raise ValueError(f"radius={radius!r} is invalid: expected a finite number >= 0")
     t = np.asarray(target, dtype=np.float64)
     if t.shape not in ((2,), (n, 2)):
         raise ValueError(f"target has shape {t.shape}: expected (2,) or ({n}, 2)")
+    return t + radius * _unit_ring(int(n))
+
+
+@lru_cache(maxsize=32)
+def _unit_ring(n: int) -> FloatArray:
+    """``(n, 2)`` read-only ``(cos 2πi/n, sin 2πi/n)``: the same every step, so computed once."""
     angle = 2.0 * np.pi * np.arange(n) / n
-    return t + radius * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    ring = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    ring.setflags(write=False)
+    return ring
 
 
 def ring_offsets(count: int, radius: float) -> FloatArray:
     """``count`` points ``radius·(cos 2πj/count, sin 2πj/count)`` ``(count, 2)``."""
     angle = 2.0 * np.pi * np.arange(count) / count
     return radius * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+
+
+def assign_goals(target_kind: str, positions: FloatArray, points: FloatArray, radius: float) -> FloatArray:
+    """One goal per agent ``(N, 2)`` by the rule for the scenario's kind of target points.
+
+    * ``"target"`` / ``"goal"``: ring slots of ``radius`` around the nearest point,
+      :func:`ring_slots_multigoal`; with one point every agent has it nearest, so this is
+      :func:`tracking_ring` around it, taken directly (the same numbers, less work).
+    * ``"anchor"``: :func:`ranked_anchor_goals` (``radius`` unused).
+
+    Args:
+        target_kind: ``Scenario.target_kind``.
+        positions: ``(N, 2)`` agent positions.
+        points: ``(N, G, 2)`` per-agent estimates (or ``(G, 2)`` shared) of the goal points.
+        radius: Ring radius.
+
+    Raises:
+        ValueError: for another ``target_kind``.
+    """
+    if target_kind == "anchor":
+        return ranked_anchor_goals(positions, points)
+    if target_kind not in ("target", "goal"):
+        raise ValueError(f"target_kind={target_kind!r} is invalid: expected 'target', 'goal' or 'anchor'")
+    if points.shape[-2] == 1:
+        return tracking_ring(points[..., 0, :], len(positions), radius)
+    return ring_slots_multigoal(positions, points, radius)

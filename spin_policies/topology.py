@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from functools import cached_property
 
 import igraph
 import numpy as np
@@ -40,9 +41,7 @@ def knn_within(positions: FloatArray, radius: float, k: int) -> tuple[IntArray, 
     if kk <= 0:
         return index, mask
     if n <= DENSE_MAX:
-        diff = positions[None, :, :] - positions[:, None, :]
-        d2 = np.einsum("ijk,ijk->ij", diff, diff)
-        np.fill_diagonal(d2, np.inf)
+        d2 = _squared_distances(positions)
         order = np.argsort(d2, axis=1, kind="stable")[:, :kk]
         index[:, :kk] = order
         mask[:, :kk] = np.take_along_axis(d2, order, axis=1) <= radius * radius
@@ -57,37 +56,72 @@ def knn_within(positions: FloatArray, radius: float, k: int) -> tuple[IntArray, 
     return index, mask
 
 
+def _squared_distances(positions: FloatArray) -> FloatArray:
+    """``(N, N)`` squared distances with ``inf`` on the diagonal (no self-neighbours)."""
+    diff = positions[None, :, :] - positions[:, None, :]
+    d2 = np.einsum("ijk,ijk->ij", diff, diff)
+    np.fill_diagonal(d2, np.inf)
+    return d2
+
+
+def _dense_mutual(positions: FloatArray, radius: float, k: int) -> NDArray[np.bool_]:
+    """``(N, N)`` symmetric adjacency of the mutual capped kNN graph, from dense distances.
+
+    Equals the edges of :func:`knn_within` kept from both ends: when no agent has more
+    than ``k`` peers within ``radius`` the cap cuts nothing and the radius test alone
+    decides, so the sort is only paid for on the rows of crowded agents.
+    """
+    d2 = _squared_distances(positions)
+    keep = d2 <= radius * radius
+    crowded = np.flatnonzero(keep.sum(axis=1) > k)
+    if len(crowded):
+        # The same stable sort as knn_within, on the rows where the cap cuts something.
+        order = np.argsort(d2[crowded], axis=1, kind="stable")[:, :k]
+        capped = np.zeros((len(crowded), len(positions)), dtype=bool)
+        np.put_along_axis(capped, order, True, axis=1)
+        keep[crowded] &= capped
+    return keep & keep.T
+
+
 def mutual_knn_edges(positions: FloatArray, radius: float, k: int) -> IntArray:
     """Edges ``(E, 2)``, ``i < j``, of the capped radius graph where both ends keep each other.
 
     Each node keeps its ``k`` nearest neighbours inside ``radius``; an edge survives
-    only if it is kept from both ends.
+    only if it is kept from both ends. Edges come in lexicographic order.
     """
     n = len(positions)
+    if n <= DENSE_MAX:
+        return np.argwhere(np.triu(_dense_mutual(positions, radius, k), 1)).astype(np.intp)
     index, mask = knn_within(positions, radius, k)
     src = np.repeat(np.arange(n), index.shape[1])[mask.ravel()]
     dst = index.ravel()[mask.ravel()]
     codes = src.astype(np.int64) * n + dst
     reverse = dst.astype(np.int64) * n + src
     mutual = np.isin(codes, reverse) & (src < dst)
-    return np.stack([src[mutual], dst[mutual]], axis=1)
+    order = np.argsort(codes[mutual], kind="stable")
+    return np.stack([src[mutual][order], dst[mutual][order]], axis=1)
 
 
 @dataclass(frozen=True)
 class Topology:
-    """Cliques of one step.
+    """The mutual graph of one step and its maximal cliques.
+
+    The cliques are enumerated the first time :attr:`by_size` is read: a caller that only
+    needs the degrees (SPIN's product state) does not pay for the enumeration.
 
     Attributes:
-        by_size: ``{m: (B_m, m) int array}``, the maximal cliques of each size, members
-            sorted within a clique; every agent is in at least one (an isolated agent is
-            a clique of one).
         degree: ``(N,)`` degree of each agent in the mutual graph.
-        edges: ``(E, 2)`` mutual edges.
+        edges: ``(E, 2)`` mutual edges, ``i < j``, in lexicographic order.
     """
 
-    by_size: dict[int, IntArray]
     degree: IntArray
     edges: IntArray
+
+    @cached_property
+    def by_size(self) -> dict[int, IntArray]:
+        """``{m: (B_m, m) int array}``, the maximal cliques of each size, members sorted within
+        a clique; every agent is in at least one (an isolated agent is a clique of one)."""
+        return maximal_cliques(len(self.degree), self.edges)
 
     @property
     def cliques(self) -> list[tuple[int, ...]]:
@@ -141,4 +175,4 @@ def build_topology(positions: FloatArray, radius: float = 15.0, k: int = 8) -> T
     n = len(positions)
     edges = mutual_knn_edges(positions, radius, k)
     degree = np.bincount(edges.ravel(), minlength=n) if len(edges) else np.zeros(n, dtype=np.intp)
-    return Topology(by_size=maximal_cliques(n, edges), degree=degree, edges=edges)
+    return Topology(degree=degree, edges=edges)
