@@ -1,9 +1,9 @@
-"""Roll the classical baselines out on the three scenarios and compare with the paper's Table 1.
+"""Roll the classical baselines out on every registered scenario and compare with the paper's Table 1.
 
 Usage::
 
     OMP_NUM_THREADS=1 python benchmarks/baseline_rollouts.py --seeds 20 \\
-        [--policies apf cbba] [--layout prototype] [--dynamics prototype]
+        [--policies apf cbba] [--dynamics prototype]
 
 Each run: ``spin_envs.make(scenario, n_agents=N, reward_mode="zero")``, ``env.reset(seed=s)``,
 ``policy.reset(s)``, ``max_cycles`` steps, then the primary metric on the true final state
@@ -12,16 +12,16 @@ entropy, MultiGoal mean nearest-goal distance). Prints a Markdown table with the
 population std over seeds, the paper's value and the difference, and the policy entropy
 (nats, of ``behaviour_distribution()``, mean over agents and steps).
 
-Two switches isolate where the env departs from the authors' prototype (both read off
-``tests/data/golden_prototype_n10.npz``, see ``docs/baselines.md``):
+``--dynamics prototype`` isolates the world step (read off
+``tests/data/golden_prototype_n10.npz``, see ``docs/baselines.md``): it steps the world with
+:func:`prototype_step`, a plain double loop of the prototype's pair-by-pair body exclusion,
+instead of ``env.step`` (observations are still built by ``spin_envs.core.build_observations``;
+the target path is read from the env's batched world, a benchmark-only use of its internals).
+``--check-dynamics`` verifies it and the env's step against every recorded transition of the
+golden file. (The env draws the goals and anchors at the prototype's cell centres itself.)
 
-* ``--layout prototype`` draws the MultiGoal goals and Coverage anchors at the prototype's
-  cell centres and passes them through ``reset(options={"targets": …})``;
-* ``--dynamics prototype`` steps the world with :func:`prototype_step`, the prototype's
-  pair-by-pair body exclusion, instead of ``env.step`` (observations are still built by
-  ``spin_envs.core.build_observations``; the target path is read from the env's task, a
-  benchmark-only use of a private attribute). ``--check-dynamics`` verifies it against
-  every recorded transition of the golden file.
+The paper's value is compared as a relative difference for a metric with units (distances)
+and as an absolute one for a pure number (Coverage's entropy, quantised in steps of ~0.03).
 """
 
 from __future__ import annotations
@@ -37,7 +37,6 @@ import spin_envs
 import spin_policies
 from spin_envs import core
 
-SCENARIOS = ("tracking", "coverage", "multi_goal")
 PAPER_NAMES = {"apf": "APF", "cbba": "CBBA", "spin": "SPIN"}
 ROOT = Path(__file__).resolve().parents[1]
 TABLE1 = ROOT / "leaderboard" / "data" / "paper_table1.csv"
@@ -55,27 +54,8 @@ def entropy(p: np.ndarray) -> float:
     return float(-(p * np.log(np.clip(p, 1e-300, None))).sum(axis=1).mean())
 
 
-def prototype_targets(scenario: str, seed: int) -> np.ndarray | None:
-    """Targets laid out as in the prototype; ``None`` for Tracking, whose path matches the env's.
-
-    The prototype puts the MultiGoal goals at the *centres* of the 4 cells of the 2×2 grid
-    over ``[16, 84]²`` (33 and 67 per axis) and the Coverage anchors at the centres of the 9
-    cells of the 3×3 grid over ``[14, 86]²`` (26, 50, 74), each jittered, in random order;
-    ``spin_envs`` (at the time of writing) puts them on the grid lines (16/84, 14/50/86).
-    """
-    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(7,)))
-    if scenario == "multi_goal":
-        axis, jitter, count = np.array([33.0, 67.0]), 5.0, 3
-    elif scenario == "coverage":
-        axis, jitter, count = np.array([26.0, 50.0, 74.0]), 6.0, 9
-    else:
-        return None
-    cells = np.array([[x, y] for y in axis for x in axis])
-    return cells[rng.permutation(len(cells))[:count]] + rng.uniform(-jitter, jitter, size=(count, 2))
-
-
 def prototype_step(x: np.ndarray, v: np.ndarray, actions: np.ndarray, cfg: spin_envs.WorldConfig, tol: float = 1e-6):
-    """The prototype's world step: SPEC §2 with body exclusion pair by pair, in index order.
+    """The prototype's world step (docs/envs.md, "dynamics") with body exclusion pair by pair, in index order.
 
     Each sweep visits the pairs ``i < j`` in order; a pair closer than ``2r − tol`` is pushed
     apart by half the penetration each, both velocities × 0.6, both clamped into the arena;
@@ -84,12 +64,15 @@ def prototype_step(x: np.ndarray, v: np.ndarray, actions: np.ndarray, cfg: spin_
     again and its velocities damped twice, which the recorded traces do not show.
     A plain double loop (a reference, N = 10).
     """
-    v = cfg.velocity_retention * v + cfg.accel_gain * core.actions_to_accel(actions)
+    accel = np.stack([actions[:, 2] - actions[:, 1], actions[:, 4] - actions[:, 3]], axis=1)  # [hold, l, r, d, u]
+    v = cfg.velocity_retention * v + cfg.accel_gain * accel
     speed = np.linalg.norm(v, axis=1)
     fast = speed > cfg.max_speed
     v[fast] *= (cfg.max_speed / speed[fast])[:, None]
     x = x + v
-    core.bounce(x, v, cfg)
+    hit = (x < 0.0) | (x > cfg.arena_size)  # a wall clamps the position and damps that axis
+    x = np.clip(x, 0.0, cfg.arena_size)
+    v = np.where(hit, v * cfg.wall_bounce, v)
     gap = cfg.min_distance
     for _ in range(cfg.exclusion_sweeps):
         pushed = False
@@ -130,13 +113,10 @@ def check_dynamics() -> None:
         print(f"{name:>9} dynamics: {bad} of {total} recorded transitions off by > 1e-5 (max {err:.2e})")
 
 
-def rollout(
-    policy_name: str, scenario: str, seed: int, n_agents: int, layout: str = "env", dynamics: str = "env"
-) -> tuple[float, float]:
+def rollout(policy_name: str, scenario: str, seed: int, n_agents: int, dynamics: str = "env") -> tuple[float, float]:
     """Final primary metric of one episode and its policy entropy averaged over steps."""
     env = spin_envs.make(scenario, n_agents=n_agents, reward_mode="zero")
-    targets = prototype_targets(scenario, seed) if layout == "prototype" else None
-    obs, _ = env.reset(seed=seed, options=None if targets is None else {"targets": targets})
+    obs, _ = env.reset(seed=seed)
     policy = spin_policies.make(policy_name, env)
     policy.reset(seed)
     entropies = []
@@ -146,13 +126,18 @@ def rollout(
             entropies.append(entropy(policy.behaviour_distribution()))
         return env.unwrapped.task_metric(), float(np.mean(entropies))
     base, cfg = env.unwrapped, env.unwrapped.config
+    task = base.world.task  # the one copy's task, stacked (E = 1)
+
+    def targets_at(t: int) -> np.ndarray:
+        return base.scenario.targets_at(task, np.array([t]), cfg)[0]
+
     x, v = base.positions, base.velocities
     for t in range(cfg.max_cycles):
-        o = core.build_observations(x, v, base.scenario.targets_at(base._task, t, cfg), cfg)
+        o = core.build_observations(x, v, targets_at(t), cfg)
         x, v = prototype_step(x, v, policy.act_array(o), cfg)
         entropies.append(entropy(policy.behaviour_distribution()))
-    final = base.scenario.targets_at(base._task, cfg.max_cycles, cfg)
-    return base.scenario.task_metric(x, final, cfg), float(np.mean(entropies))
+    final = targets_at(cfg.max_cycles)
+    return float(base.scenario.task_metric(x[None], final[None], cfg)[0]), float(np.mean(entropies))
 
 
 def main() -> None:
@@ -160,7 +145,6 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=20, help="seeds 0 … seeds-1")
     parser.add_argument("--n-agents", type=int, default=10)
     parser.add_argument("--policies", nargs="+", default=["apf", "cbba", "cbba_local", "lloyd"])
-    parser.add_argument("--layout", choices=["env", "prototype"], default="env", help="target layout")
     parser.add_argument("--dynamics", choices=["env", "prototype"], default="env", help="world step")
     parser.add_argument("--check-dynamics", action="store_true", help="check both steps on the golden traces")
     args = parser.parse_args()
@@ -169,21 +153,20 @@ def main() -> None:
         return
     paper, paper_entropy = paper_values(), paper_values("policy_entropy")
     at_paper_n = args.n_agents == 10
-    print(f"N = {args.n_agents}, seeds 0..{args.seeds - 1}, layout={args.layout}, dynamics={args.dynamics}\n")
+    print(f"N = {args.n_agents}, seeds 0..{args.seeds - 1}, dynamics={args.dynamics}\n")
     print("| scenario | policy | ours (mean ± std) | paper | difference | policy entropy (paper) |")
     print("|---|---|---|---|---|---|")
-    for scenario in SCENARIOS:
+    for scenario in spin_envs.scenario_names():
+        absolute = not spin_envs.get_scenario(scenario).metric.units  # a pure number: absolute difference
         for name in args.policies:
             start = time.perf_counter()
-            runs = np.array(
-                [rollout(name, scenario, s, args.n_agents, args.layout, args.dynamics) for s in range(args.seeds)]
-            )
+            runs = np.array([rollout(name, scenario, s, args.n_agents, args.dynamics) for s in range(args.seeds)])
             values, ent = runs[:, 0], runs[:, 1].mean()
             ref = paper.get((scenario, PAPER_NAMES.get(name, ""))) if at_paper_n else None
             ref_ent = paper_entropy.get((scenario, PAPER_NAMES.get(name, ""))) if at_paper_n else None
             if ref is None:
                 ref_s, diff = "–", "–"
-            elif scenario == "coverage":
+            elif absolute:
                 ref_s, diff = f"{ref:.3f}", f"{values.mean() - ref:+.3f}"
             else:
                 ref_s, diff = f"{ref:.3f}", f"{100 * (values.mean() - ref) / ref:+.1f}%"

@@ -21,8 +21,9 @@ sweeps) leaves agents inside each other: the smallest centre distance after one 
 from a valid state (every pair ≥ 4 apart, speeds ≤ 2.6) under uniform random actions
 and under an "inward rush" (every agent at full speed and acceleration towards the
 arena centre), and over whole 120-step episodes under uniform random actions and
-under a "goal rush" (every agent at full acceleration towards its nearest target),
-then the goal-rush figure again for more sweeps (``exclusion_sweeps=``).
+under a "goal rush" (every agent at full acceleration towards its nearest target, in the
+first registered scenario whose targets are goals, MultiGoal: the swarm piles onto a few
+points), then the goal-rush figure again for more sweeps (``exclusion_sweeps=``).
 
 Targets on a 2-core CPU: N = 10,000 under 30 ms per step, at least 100× faster than
 mpe2 at N = 100, and growth from N = 1,000 to 10,000 no worse than N^1.2.
@@ -194,7 +195,7 @@ def overlap_table(sizes: list[int], trials: int, seeds: int) -> None:
                 worst["inward"] = min(worst["inward"], min_distance(core.step_dynamics(x, v_in, a_in, cfg)[0]))
             episodes = {"random": np.inf, "rush": np.inf}
             for policy in episodes:
-                env = spin_envs.make("spin/MultiGoal-v0", n_agents=n, arena_size=side).unwrapped
+                env = spin_envs.make(goal_scenario(), n_agents=n, arena_size=side).unwrapped
                 for seed in range(seeds):
                     obs = env.reset_arrays(seed=seed)
                     truncated = False
@@ -213,6 +214,14 @@ def overlap_table(sizes: list[int], trials: int, seeds: int) -> None:
             )
 
 
+def goal_scenario() -> str:
+    """Id of the first registered scenario whose targets are goals to split over (MultiGoal)."""
+    names = [s for s in spin_envs.scenario_names() if spin_envs.get_scenario(s).target_kind == "goal"]
+    if not names:
+        raise ValueError(f"no registered scenario has target_kind='goal': {spin_envs.scenario_names()}")
+    return spin_envs.resolve_id(names[0])
+
+
 def sweeps_table(sizes: list[int], sweeps: list[int], seeds: int) -> None:
     """Smallest centre distance over goal-rush episodes as the number of exclusion sweeps grows."""
     print("| N | density | " + " | ".join(f"{s} sweeps" for s in sweeps) + " |")
@@ -221,7 +230,7 @@ def sweeps_table(sizes: list[int], sweeps: list[int], seeds: int) -> None:
         for density, side_of in DENSITIES.items():
             cells = []
             for count in sweeps:
-                env = spin_envs.make("spin/MultiGoal-v0", n_agents=n, arena_size=side_of(n), exclusion_sweeps=count)
+                env = spin_envs.make(goal_scenario(), n_agents=n, arena_size=side_of(n), exclusion_sweeps=count)
                 env = env.unwrapped
                 worst = np.inf
                 for seed in range(seeds):
@@ -238,7 +247,11 @@ def sweeps_table(sizes: list[int], sweeps: list[int], seeds: int) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--scenario", default="spin/Tracking-v0", help="spin_envs id (default: %(default)s)")
+    parser.add_argument(
+        "--scenario",
+        default=spin_envs.resolve_id(spin_envs.scenario_names()[0]),
+        help="spin_envs id (default: the first registered, %(default)s)",
+    )
     parser.add_argument("--sizes", type=int, nargs="+", default=[10, 100, 1000, 10000])
     parser.add_argument("--mpe2-sizes", type=int, nargs="*", default=[10, 100])
     parser.add_argument("--repeats", type=int, default=5, help="timed blocks per configuration")

@@ -1,8 +1,8 @@
 """Render one ``rgb_array`` frame of each scenario mid-episode into ``docs/frames/``.
 
 Agents follow a simple goal-seeking rule computed from their own observations only
-(head for the nearest target, or for the anchor given by the agent index in
-Coverage, and step away from peers closer than 6), with a little seeded noise, for
+(head for the nearest target, or, where the targets are anchors of a coverage task, for
+the anchor given by the agent index, and step away from peers closer than 6), with a little seeded noise, for
 ``--step`` steps from ``reset(seed=--seed)``.
 
 Usage::
@@ -28,7 +28,7 @@ def seek(obs: np.ndarray, env: spin_envs.SwarmEnv, rng: np.random.Generator) -> 
     """Goal-seeking actions ``(N, 5)`` from the stacked observations ``(N, obs_dim)``."""
     n, layout = len(obs), env.layout
     targets = obs[:, layout["targets"]].reshape(n, -1, 2)
-    if env.scenario_name == "coverage":
+    if env.scenario.target_kind == "anchor":
         goal = targets[np.arange(n), np.arange(n) % targets.shape[1]]
     else:
         goal = targets[np.arange(n), np.argmin((targets**2).sum(-1), axis=1)]

@@ -36,7 +36,7 @@ def _rate(fn, frames: int, repeats: int) -> float:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--scenario", default="tracking")
+    parser.add_argument("--scenario", default=None, help="registered scenario (default: the first registered)")
     parser.add_argument("--steps", type=int, default=600, help="env steps per timed rollout")
     parser.add_argument("--repeats", type=int, default=3, help="timed repeats (best is reported)")
     args = parser.parse_args(argv)
@@ -52,6 +52,7 @@ def main(argv: list[str] | None = None) -> None:
     from mappo_training.networks import actor_net, env_info_of, make_actor
 
     set_composite_lp_aggregate(False).set()
+    args.scenario = args.scenario or spin_envs.scenario_names()[0]
     steps = args.steps
     rows: list[tuple[str, float]] = []
 

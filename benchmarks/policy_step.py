@@ -42,8 +42,9 @@ def time_loop(scenario: str, n: int, coupling: str, steps: int, exclusion: str) 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--scenario", default="tracking", help="scenario name (tracking, coverage, multi_goal)")
-    parser.add_argument("--coupling", default="product", help="SPIN coupling: product or interference")
+    names = spin_envs.scenario_names()
+    parser.add_argument("--scenario", default=names[0], choices=names, help="scenario name (default: %(default)s)")
+    parser.add_argument("--coupling", default="product", choices=("product", "interference"), help="SPIN coupling")
     parser.add_argument("--sizes", type=int, nargs="+", default=[10, 100, 1000, 10000], help="swarm sizes N")
     args = parser.parse_args()
     rows = []

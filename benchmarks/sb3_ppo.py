@@ -1,4 +1,4 @@
-"""Train Stable-Baselines3 PPO on ``spin/Tracking-v0`` with parameter sharing, then evaluate it.
+"""Train Stable-Baselines3 PPO on a spin_envs scenario (Tracking) with parameter sharing, then evaluate it.
 
 A worked example of plugging a third-party single-agent learner into the envs (see
 ``docs/sb3_example.md``). SuperSuit turns the PettingZoo parallel env into a vector
@@ -8,9 +8,10 @@ is shared by all ``N`` agents, and stacks a few copies of it for SB3
 standardises the raw arena-unit observations and the shaped team reward.
 
 Evaluation runs the trained policy deterministically (the mean action) on fresh
-seeds, never the training seeds, and reports the final mean agent–target distance
-(the scenario's primary metric, SPEC §3) next to a uniform random policy and a
-"stand still" policy on the same seeds.
+seeds, never the training seeds, and reports the scenario's primary metric at the end
+(``env.task_metric()``: in Tracking the mean agent–target distance) next to a uniform
+random policy and a "stand still" policy on the same seeds. ``--env`` picks the scenario
+(default: the first registered, ``spin/Tracking-v0``, the one of ``docs/sb3_example.md``).
 
 Needs ``pip install stable-baselines3 --no-deps`` (torch, gymnasium and cloudpickle
 are already there); SB3 is not a test requirement. Usage::
@@ -33,10 +34,11 @@ import numpy as np
 
 import spin_envs
 
-ENV_ID = "spin/Tracking-v0"
+#: The default scenario: the first registered one (Tracking).
+ENV_ID = spin_envs.resolve_id(spin_envs.scenario_names()[0])
 
 
-def make_vec_env(n_agents: int, num_vec_envs: int) -> Any:
+def make_vec_env(env_id: str, n_agents: int, num_vec_envs: int) -> Any:
     """SB3 vector env over ``num_vec_envs`` copies × ``n_agents`` agent slots."""
     import supersuit as ss
     from stable_baselines3.common.vec_env import VecEnvWrapper
@@ -61,19 +63,20 @@ def make_vec_env(n_agents: int, num_vec_envs: int) -> Any:
         def step_wait(self) -> Any:
             return self.venv.step_wait()
 
-    env = spin_envs.make(ENV_ID, n_agents=n_agents)
+    env = spin_envs.make(env_id, n_agents=n_agents)
     vec = ss.pettingzoo_env_to_vec_env_v1(env)
     vec = ss.concat_vec_envs_v1(vec, num_vec_envs=num_vec_envs, num_cpus=0, base_class="stable_baselines3")
     return SeededVecEnv(vec)
 
 
 def evaluate(
-    act: Callable[[np.ndarray, np.random.Generator], np.ndarray], n_agents: int, seeds: list[int]
+    act: Callable[[np.ndarray, np.random.Generator], np.ndarray], env_id: str, n_agents: int, seeds: list[int]
 ) -> list[float]:
-    """Final mean agent–target distance of a joint policy ``act(obs (N, d), rng) -> (N, 5)``, one per seed."""
+    """Final task metric (Tracking: mean agent–target distance) of a joint policy
+    ``act(obs (N, d), rng) -> (N, 5)``, one per seed."""
     finals = []
     for seed in seeds:
-        env = spin_envs.make(ENV_ID, n_agents=n_agents).unwrapped
+        env = spin_envs.make(env_id, n_agents=n_agents).unwrapped
         obs = env.reset_arrays(seed=seed)
         rng = np.random.default_rng(seed)
         truncated = False
@@ -103,6 +106,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--timesteps", type=int, default=1_200_000, help="agent-steps of experience (all slots together)"
     )
+    parser.add_argument("--env", default=ENV_ID, help="registered scenario id or name (default: %(default)s)")
     parser.add_argument("--n-agents", type=int, default=10)
     parser.add_argument("--num-vec-envs", type=int, default=4, help="env copies; slots = copies × agents")
     parser.add_argument("--n-steps", type=int, default=240, help="PPO rollout length per slot")
@@ -113,6 +117,7 @@ def main(argv: list[str] | None = None) -> None:
         "--eval-only", type=Path, default=None, help="skip training; load model and stats from this folder"
     )
     args = parser.parse_args(argv)
+    env_id = spin_envs.resolve_id(args.env)
 
     import torch
     from stable_baselines3 import PPO
@@ -122,7 +127,7 @@ def main(argv: list[str] | None = None) -> None:
     warnings.filterwarnings("ignore", message="The `render_mode` attribute is not defined")
     folder = args.eval_only or args.out
     if args.eval_only is None:
-        vec = VecMonitor(make_vec_env(args.n_agents, args.num_vec_envs))
+        vec = VecMonitor(make_vec_env(env_id, args.n_agents, args.num_vec_envs))
         vec = VecNormalize(vec, norm_obs=True, norm_reward=True, gamma=0.95)
         model = PPO(
             "MlpPolicy",
@@ -152,7 +157,7 @@ def main(argv: list[str] | None = None) -> None:
     else:
         train_s = None
         model = PPO.load(folder / "model.zip", device="cpu")
-        stats = VecNormalize.load(str(folder / "vecnormalize.pkl"), make_vec_env(args.n_agents, 1))
+        stats = VecNormalize.load(str(folder / "vecnormalize.pkl"), make_vec_env(env_id, args.n_agents, 1))
     stats.training = False
 
     def ppo(obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -168,14 +173,14 @@ def main(argv: list[str] | None = None) -> None:
     seeds = args.eval_seeds
     initial = []
     for seed in seeds:
-        env = spin_envs.make(ENV_ID, n_agents=args.n_agents).unwrapped
+        env = spin_envs.make(env_id, n_agents=args.n_agents).unwrapped
         env.reset_arrays(seed=seed)
         initial.append(env.task_metric())
     print(f"evaluation on seeds {seeds}, N = {args.n_agents}, deterministic PPO actions:")
     rows = [
-        summary("PPO (shared)", evaluate(ppo, args.n_agents, seeds), initial),
-        summary("random", evaluate(random_policy, args.n_agents, seeds), initial),
-        summary("stand still", evaluate(still, args.n_agents, seeds), initial),
+        summary("PPO (shared)", evaluate(ppo, env_id, args.n_agents, seeds), initial),
+        summary("random", evaluate(random_policy, env_id, args.n_agents, seeds), initial),
+        summary("stand still", evaluate(still, env_id, args.n_agents, seeds), initial),
     ]
     result = {"timesteps": int(model.num_timesteps), "train_seconds": train_s, "eval_seeds": seeds, "rows": rows}
     folder.mkdir(parents=True, exist_ok=True)

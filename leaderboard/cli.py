@@ -89,7 +89,7 @@ def _add_sweep_flags(p: argparse.ArgumentParser, study: str) -> None:
         nargs="+",
         type=_arg_type(validate_scenario),
         metavar="S",
-        help=f"scenarios: tracking, coverage, multi_goal, or registered ids (default: {' '.join(d.scenarios)})",
+        help=f"registered scenario names or ids (default: {' '.join(d.scenarios)})",
     )
     g.add_argument(
         "--policies",

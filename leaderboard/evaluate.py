@@ -2,7 +2,7 @@
 
 An episode is a pure function of its :class:`EpisodeSpec`: the env is built and reset from
 the spec's seed (so every policy sees the same start, targets and observation noise), the
-policy is reset with the same seed, and the metrics of SPEC §4 are computed from the env's
+policy is reset with the same seed, and the metrics (docs/leaderboard.md) are computed from the env's
 ground truth (``env.unwrapped.positions`` / ``targets``), never from the possibly noisy
 observations the policy acted on.
 
@@ -11,16 +11,18 @@ Per-episode record (one JSON object in ``results.jsonl``):
 - key fields: ``scenario``, ``policy``, ``n_agents``, ``seed``, ``steps``, ``noise_sigma``,
   ``dropout_rate``, ``coupling`` (SPIN only), ``variant`` (non-default options, else null);
 - metrics, top level (so that :func:`leaderboard.store.summarize` aggregates them):
-  ``initial``/``final`` task metric, ``improvement`` (``initial − final``; Coverage
-  ``final − initial``), ``p90``/``mad`` of the final per-agent distances to the target /
-  nearest goal / nearest anchor, ``path_length``, ``policy_entropy`` (mean over the T steps
+  ``initial``/``final`` task metric (the scenario's ``task_metric``), ``improvement``
+  (``initial − final``, or ``final − initial`` where the metric's direction is ``"max"``, as
+  Coverage's), ``p90``/``mad`` of the final per-agent distances to the nearest target point
+  (``task_distances``), ``path_length``, ``policy_entropy`` (mean over the T steps
   of the per-step mean over agents), ``policy_entropy_final`` (last step only: the
   prototype's and the paper's "Policy Ent."), ``spatial_entropy``, ``voronoi_variance``,
   ``lloyd_cost``, ``coverage_ratio``, ``min_distance`` and ``overlaps`` (final state),
   ``lloyd_cost_initial`` (the start's Lloyd cost, for Coverage's "better than the start"),
   ``min_distance_episode`` (over all T + 1 states), ``overlaps_episode`` (overlapping pairs
   summed over the T + 1 states), ``steps_to_90``, ``clique_count_final``,
-  ``clique_size_final`` and, for MultiGoal, ``goal_balance`` (agents per goal);
+  ``clique_size_final`` and, where the targets are goals (``target_kind == "goal"``, as in
+  MultiGoal), ``goal_balance`` (agents per goal);
 - ``traces``: per-state ``task``, ``clique_count``, ``clique_size`` (length T + 1), per-step
   ``policy_entropy`` (length T), ``final_positions`` and ``final_targets``;
 - ``timing``: wall-clock seconds (kept apart: they are the only fields that differ between
@@ -48,6 +50,8 @@ from numpy.typing import NDArray
 import spin_envs
 from leaderboard import metrics as M
 from leaderboard.factories import PolicyError, build_policy
+from leaderboard.scenarios import resolve
+from spin_envs.config import WorldConfig
 from spin_policies.topology import build_topology
 
 __all__ = ["EpisodeSpec", "PolicyError", "evaluate", "provenance", "rollout", "run_episode", "score"]
@@ -61,7 +65,7 @@ class EpisodeSpec:
     """Everything that determines one episode (picklable, hashable).
 
     Attributes:
-        scenario: ``"tracking"``, ``"coverage"`` or ``"multi_goal"`` (or a registered id).
+        scenario: A registered scenario name or id (``spin_envs.scenario_names()``).
         policy: A built-in name (``spin_policies.POLICIES``) or ``"module:factory"``.
         n_agents: Swarm size ``N``.
         seed: Seeds the env's reset, its stress wrappers and the policy's ``reset``.
@@ -219,28 +223,30 @@ def score(
     sense_radius: float = 15.0,
     k_max: int = 8,
     body_radius: float = 2.0,
+    config: WorldConfig | None = None,
 ) -> dict[str, Any]:
-    """The metrics of SPEC §4 (and the traces) from a :class:`Rollout`'s ground truth.
+    """The metrics (see the module docstring) and the traces from a :class:`Rollout`'s ground truth.
 
     Args:
         run: The episode's arrays.
-        scenario: ``"tracking"``, ``"coverage"`` or ``"multi_goal"``.
+        scenario: A registered scenario name or id.
         arena_size: Arena side ``L``.
         sense_radius: Radius of the clique graph and of ``coverage_ratio``.
         k_max: Neighbour cap of the clique graph.
         body_radius: Overlaps count pairs closer than twice this.
+        config: The env's config, for the scenario's metric (``None``: its defaults).
     """
     pos, tgt = run.positions, run.targets
-    task = np.array([M.task_metric(scenario, p, g, arena_size) for p, g in zip(pos, tgt, strict=True)])
+    task = M.task_metric_series(scenario, pos, tgt, arena_size, config)
     topologies = [build_topology(p, sense_radius, k_max) for p in pos]
     final_pos, final_tgt = pos[-1], tgt[-1]
-    p90, mad = M.p90_and_mad(M.task_distances(scenario, final_pos, final_tgt))
+    p90, mad = M.p90_and_mad(M.task_distances(scenario, final_pos, final_tgt, config))
     up = M.higher_is_better(scenario)
     min_d = 2.0 * body_radius
     record: dict[str, Any] = {
         "initial": float(task[0]),
         "final": float(task[-1]),
-        "improvement": float(task[-1] - task[0]) if up else float(task[0] - task[-1]),
+        "improvement": M.improvement(scenario, task[0], task[-1]),
         "p90": p90,
         "mad": mad,
         "path_length": M.path_length(pos),
@@ -259,7 +265,7 @@ def score(
         "clique_count_final": topologies[-1].count,
         "clique_size_final": topologies[-1].mean_size,
     }
-    if scenario == "multi_goal":
+    if resolve(scenario).target_kind == "goal":
         record["goal_balance"] = M.goal_balance(final_pos, final_tgt).tolist()
     record["traces"] = {
         "task": task.tolist(),
@@ -287,7 +293,9 @@ def _episode(env: Any, policy: Any, spec_fields: dict[str, Any], seed: int, step
     base, cfg = env.unwrapped, env.unwrapped.config
     record = dict(spec_fields)
     record["arena_size"] = float(cfg.arena_size)
-    record.update(score(run, base.scenario_name, cfg.arena_size, cfg.sense_radius, cfg.k_max, cfg.body_radius))
+    record.update(
+        score(run, base.scenario_name, cfg.arena_size, cfg.sense_radius, cfg.k_max, cfg.body_radius, config=cfg)
+    )
     record["timing"] = _timing(run, time.perf_counter() - start)
     record.update(provenance())
     return record

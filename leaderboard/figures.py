@@ -18,8 +18,15 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from leaderboard.scenarios import (  # noqa: E402
+    metric_axis_label,
+    ordered_scenarios,
+    resolve,
+    scenario_label,
+    stress_columns,
+)
 from leaderboard.store import load_paper_table  # noqa: E402
-from leaderboard.tables import SCENARIO_LABELS, group_records, label  # noqa: E402
+from leaderboard.tables import group_records, label  # noqa: E402
 
 __all__ = [
     "diagnostics_figure",
@@ -42,11 +49,6 @@ _PALETTE = {
     "CBBA-local": "#17becf",
 }
 _EXTRA = ["#8c564b", "#e377c2", "#bcbd22", "#17becf", "#aec7e8", "#ffbb78"]
-_METRIC = {
-    "tracking": "mean target distance ↓",
-    "coverage": "spatial entropy ↑",
-    "multi_goal": "mean nearest-goal distance ↓",
-}
 
 
 def _colours(labels: Sequence[str]) -> dict[str, str]:
@@ -57,8 +59,17 @@ def _colours(labels: Sequence[str]) -> dict[str, str]:
 
 
 def _scenarios(records: Records) -> list[str]:
-    present = {r["scenario"] for r in records}
-    return [s for s in SCENARIO_LABELS if s in present] + sorted(present - set(SCENARIO_LABELS))
+    """The records' scenarios in registration order (one panel each)."""
+    return ordered_scenarios(r["scenario"] for r in records)
+
+
+def _zoom_if_clustered(ax: Any, values: Sequence[float]) -> None:
+    """Zoom the y axis onto ``values`` when they all lie far from zero (a bounded score such
+    as the spatial entropy, whose bars would otherwise look alike), else leave it from zero."""
+    low, high = min(values), max(values)
+    if low > 0.5 * high > 0:
+        pad = 0.15 * (high - low) + 0.02 * high
+        ax.set_ylim(low - pad, high + pad)
 
 
 def _methods(records: Records) -> list[str]:
@@ -136,15 +147,17 @@ def run_figure(records: Records, path: str | Path) -> Path:
         stats = [_mean_std([r["final"] for r in groups[m]]) for m in names]
         x = np.arange(len(names))
         ax.bar(x, [s[0] for s in stats], yerr=[s[1] for s in stats], color=[colours[m] for m in names], capsize=3)
-        ax.axhline(np.mean([r["initial"] for r in sub]), color="0.4", ls="--", lw=1, label="initial (mean)")
+        initial = float(np.mean([r["initial"] for r in sub]))
+        ax.axhline(initial, color="0.4", ls="--", lw=1, label="initial (mean)")
         px = [(i, paper[(scenario, m)]) for i, m in enumerate(names) if (scenario, m) in paper]
         if px:
             ax.scatter(*zip(*px, strict=True), marker="D", color="k", zorder=3, label="paper")
         ax.set_xticks(x, names, rotation=20)
-        ax.set_title(SCENARIO_LABELS.get(scenario, scenario))
-        ax.set_ylabel(f"final {_METRIC.get(scenario, 'task metric')}")
-        if scenario == "coverage":
-            ax.set_ylim(min(0.3, min(s[0] - s[1] for s in stats) - 0.05), 0.55)
+        ax.set_title(scenario_label(scenario))
+        ax.set_ylabel(f"final {metric_axis_label(scenario)}")
+        _zoom_if_clustered(
+            ax, [s[0] - s[1] for s in stats] + [s[0] + s[1] for s in stats] + [initial] + [v for _, v in px]
+        )
     bottom = _legend(fig, axes)
     fig.suptitle(f"Table 1: final task metric, N = {records[0]['n_agents']}, {len({r['seed'] for r in records})} seeds")
     return _save(fig, path, bottom)
@@ -155,14 +168,12 @@ def stress_figure(records: Records, path: str | Path) -> Path:
     scenarios, methods = _scenarios(records), _methods(records)
     colours = _colours(methods)
     paper = load_paper_table("table2")
-    column = {"tracking": "track_dist_mean", "coverage": "cover_entropy_mean", "multi_goal": "multi_dist_mean"}
     fig, axes = plt.subplots(1, len(scenarios), figsize=(4.6 * len(scenarios), 3.8), squeeze=False)
     for ax, scenario in zip(axes[0], scenarios, strict=True):
+        column = f"{stress_columns(scenario)[0].paper_key}_mean"  # absent for a scenario the paper did not run
         for method, g in group_records([r for r in records if r["scenario"] == scenario], label).items():
             _final_by_n(ax, g, colours[method], method)
-            ref = sorted(
-                (p["n_agents"], p[column[scenario]]) for p in paper if p["method"] == method and scenario in column
-            )
+            ref = sorted((p["n_agents"], p[column]) for p in paper if p["method"] == method and column in p)
             if ref:
                 ax.plot(
                     *zip(*ref, strict=True),
@@ -172,9 +183,9 @@ def stress_figure(records: Records, path: str | Path) -> Path:
                     alpha=0.6,
                     label=f"{method} (paper)",
                 )
-        ax.set_title(SCENARIO_LABELS.get(scenario, scenario))
+        ax.set_title(scenario_label(scenario))
         ax.set_xlabel("N agents")
-        ax.set_ylabel(f"final {_METRIC.get(scenario, 'task metric')}")
+        ax.set_ylabel(f"final {metric_axis_label(scenario)}")
         ax.grid(alpha=0.3)
     bottom = _legend(fig, axes, ncol=4)
     fig.suptitle("Table 2: crowded-swarm stress test (arena 100 × 100)")
@@ -206,7 +217,7 @@ def noise_figure(records: Records, path: str | Path) -> Path:
             if 0.0 not in levels:
                 continue
             i0 = levels.index(0.0)
-            sign = -1.0 if scenario == "coverage" else 1.0
+            sign = -1.0 if resolve(scenario).metric.higher_is_better else 1.0  # degradation is positive
             axes[0, col].plot(
                 levels,
                 [sign * (f / finals[i0] - 1) * 100 for f in finals],
@@ -215,7 +226,7 @@ def noise_figure(records: Records, path: str | Path) -> Path:
                 label=method,
             )
             axes[1, col].plot(levels, [e - ents[i0] for e in ents], marker="o", color=colours[method], label=method)
-        axes[0, col].set_title(SCENARIO_LABELS.get(scenario, scenario))
+        axes[0, col].set_title(scenario_label(scenario))
         axes[0, col].set_ylabel("task degradation vs σ = 0 (%)")
         axes[1, col].set_ylabel("policy-entropy shift (nats)")
         axes[1, col].set_xlabel("observation noise σ")
@@ -239,9 +250,9 @@ def dropout_figure(records: Records, path: str | Path) -> Path:
             ax.errorbar(
                 [1 - x for x in levels], finals, yerr=stds, marker="o", capsize=3, color=colours[method], label=method
             )
-        ax.set_title(SCENARIO_LABELS.get(scenario, scenario))
+        ax.set_title(scenario_label(scenario))
         ax.set_xlabel("retained bandwidth 1 − r")
-        ax.set_ylabel(f"final {_METRIC.get(scenario, 'task metric')}")
+        ax.set_ylabel(f"final {metric_axis_label(scenario)}")
         ax.invert_xaxis()
         ax.grid(alpha=0.3)
     bottom = _legend(fig, axes)
@@ -274,9 +285,9 @@ def scaling_figure(records: Records, path: str | Path) -> Path:
     for ax, scenario in zip(axes[1], scenarios, strict=False):
         for method, g in group_records([r for r in records if r["scenario"] == scenario], label).items():
             _final_by_n(ax, g, colours[method], method)
-        ax.set_title(SCENARIO_LABELS.get(scenario, scenario))
+        ax.set_title(scenario_label(scenario))
         ax.set_xlabel("N agents")
-        ax.set_ylabel(f"final {_METRIC.get(scenario, 'task metric')}")
+        ax.set_ylabel(f"final {metric_axis_label(scenario)}")
         ax.grid(alpha=0.3)
     for ax in axes[1, len(scenarios) :]:
         ax.set_visible(False)
@@ -334,7 +345,7 @@ def diagnostics_figure(records: Records, scenario: str, path: str | Path) -> Pat
     groups = group_records(sub, label)
     fig, axes = plt.subplots(2, 3, figsize=(14, 7.6))
     panels = [
-        ("task", _METRIC.get(scenario, "task metric")),
+        ("task", metric_axis_label(scenario)),
         ("clique_count", "clique count"),
         ("clique_size", "mean clique size"),
         ("policy_entropy", "mean policy entropy (nats)"),
@@ -368,7 +379,7 @@ def diagnostics_figure(records: Records, scenario: str, path: str | Path) -> Pat
     ax.grid(alpha=0.3)
     bottom = _legend(fig, axes)
     fig.suptitle(
-        f"Fig. 2 diagnostics: {SCENARIO_LABELS.get(scenario, scenario)}, N = {sub[0]['n_agents']}, "
+        f"Fig. 2 diagnostics: {scenario_label(scenario)}, N = {sub[0]['n_agents']}, "
         f"{len({r['seed'] for r in sub})} seeds (mean ± σ)"
     )
     return _save(fig, path, bottom)

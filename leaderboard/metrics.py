@@ -1,4 +1,4 @@
-"""Metrics of the benchmark (SPEC §4), as pure functions of ground-truth arrays.
+"""Metrics of the benchmark (docs/leaderboard.md), as pure functions of ground-truth arrays.
 
 Every function reads the true state (never an observation), so that the stress wrappers
 cannot change how a controller is scored. Shapes follow the project's stacked-array layout:
@@ -14,22 +14,32 @@ The arena is ``[0, arena_size]²`` (default side 100); ``lattice`` counts points
 ``linspace(0, arena_size, lattice)``. These common arguments are not repeated under each
 function's ``Args``. Nearest-agent queries over lattices use a ``scipy.spatial.cKDTree``; a
 point equidistant from several agents goes to the lowest agent index (as a dense ``argmin``
-would), so that results do not depend on the tree's internals. ``scenario`` is one of
-``SCENARIOS``. Bad arguments raise ``ValueError`` naming the parameter, its value and what
-is allowed.
+would), so that results do not depend on the tree's internals. Bad arguments raise
+``ValueError`` naming the parameter, its value and what is allowed.
+
+``scenario`` is a registered short name or id (:data:`SCENARIOS` lists the names). The
+scenario-dependent functions (:func:`task_metric`, :func:`task_distances`,
+:func:`higher_is_better`, :func:`improvement`) validate their arguments and ask the scenario
+object (:mod:`leaderboard.scenarios`): its ``task_metric`` on a batch of one is the only
+implementation of the metric, and :func:`spatial_entropy` is Coverage's.
 """
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
-Scenario = Literal["tracking", "coverage", "multi_goal"]
-SCENARIOS: tuple[str, ...] = ("tracking", "coverage", "multi_goal")
-_HIGHER_IS_BETTER: dict[str, bool] = {"tracking": False, "coverage": True, "multi_goal": False}
+import spin_envs
+from leaderboard.scenarios import resolve
+from spin_envs.config import WorldConfig
+from spin_envs.scenarios import base as scenario_base
+from spin_envs.scenarios.coverage import spatial_entropy as _coverage_entropy
+
+#: A registered scenario short name or id (``spin_envs.scenario_names()``, ``spin_envs.REGISTRY``).
+Scenario = str
 
 # Ties are broken among this many nearest agents: enough for, say, four agents on the corners
 # of a square centred on a lattice point; wider exact ties need contrived layouts.
@@ -58,10 +68,22 @@ def _count(name: str, value: int, minimum: int) -> int:
     return int(value)
 
 
-def _scenario(scenario: str) -> str:
-    if scenario not in _HIGHER_IS_BETTER:
-        raise ValueError(f"scenario must be one of {SCENARIOS}, got {scenario!r}")
-    return scenario
+def __getattr__(name: str) -> Any:
+    # SCENARIOS follows the registry, so that a scenario registered later is listed too.
+    if name == "SCENARIOS":
+        return tuple(spin_envs.scenario_names())
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _metric_config(scenario: scenario_base.Scenario, n_agents: int, arena_size: float) -> WorldConfig:
+    """The scenario's default config at this size, for scoring a given state.
+
+    The start-sampling constraints (body radius, start margin) are relaxed: they limit how an
+    env may be reset, not which states can be scored.
+    """
+    return scenario.config_cls(
+        n_agents=n_agents, arena_size=_positive("arena_size", arena_size), body_radius=0.0, start_margin=0.0
+    )
 
 
 def arena_lattice(arena_size: float, lattice: int) -> NDArray[np.float64]:
@@ -74,10 +96,7 @@ def arena_lattice(arena_size: float, lattice: int) -> NDArray[np.float64]:
     Returns:
         ``(lattice², 2)`` array, x-major (point ``i·lattice + j`` is ``(x_i, y_j)``).
     """
-    side = _positive("arena_size", arena_size)
-    axis = np.linspace(0.0, side, _count("lattice", lattice, 2))
-    xx, yy = np.meshgrid(axis, axis, indexing="ij")
-    return np.column_stack([xx.ravel(), yy.ravel()])
+    return scenario_base.arena_lattice(_positive("arena_size", arena_size), _count("lattice", lattice, 2))
 
 
 def nearest_agent(points: ArrayLike, positions: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
@@ -103,9 +122,9 @@ def nearest_agent(points: ArrayLike, positions: ArrayLike) -> tuple[NDArray[np.f
     return dist[:, 0], chosen.astype(np.intp)
 
 
-def _distances_to(positions: NDArray[np.float64], targets: NDArray[np.float64]) -> NDArray:
-    """``(N, M)`` Euclidean distances; dense, because ``M`` is at most a handful of targets."""
-    return np.linalg.norm(positions[:, None, :] - targets[None, :, :], axis=-1)
+def _nearest_distances(positions: NDArray[np.float64], targets: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``(N,)`` distance of each agent to its nearest target (the scenarios' geometry)."""
+    return scenario_base.nearest_distances(positions[None], targets[None])[0]
 
 
 def mean_target_distance(positions: ArrayLike, target: ArrayLike) -> float:
@@ -121,8 +140,7 @@ def mean_target_distance(positions: ArrayLike, target: ArrayLike) -> float:
     tgt = np.asarray(target, dtype=np.float64)
     if tgt.shape not in ((2,), (1, 2)):
         raise ValueError(f"target must have shape (2,) or (1, 2), got shape {tgt.shape}")
-    tgt = _points("target", tgt.reshape(1, 2))
-    return float(np.linalg.norm(pos - tgt, axis=1).mean())
+    return float(_nearest_distances(pos, _points("target", tgt.reshape(1, 2))).mean())
 
 
 def per_agent_nearest_goal_distance(positions: ArrayLike, goals: ArrayLike) -> NDArray[np.float64]:
@@ -134,8 +152,7 @@ def per_agent_nearest_goal_distance(positions: ArrayLike, goals: ArrayLike) -> N
     Returns:
         ``(N,)`` array ``min_g ‖x_i − g‖``.
     """
-    pos = _points("positions", positions)
-    return _distances_to(pos, _points("goals", goals)).min(axis=1)
+    return _nearest_distances(_points("positions", positions), _points("goals", goals))
 
 
 def mean_nearest_goal_distance(positions: ArrayLike, goals: ArrayLike) -> float:
@@ -149,7 +166,8 @@ def spatial_entropy(positions: ArrayLike, arena_size: float = 100.0, bins: int =
     The arena is cut into ``bins × bins`` equal cells; agent ``i`` lies in cell
     ``floor(x_i · bins / L)`` per axis, clipped to ``[0, bins − 1]`` so that agents on the far
     wall go in the last cell. The entropy (nats) is divided by ``ln(bins²)`` (``ln 100`` by
-    default), so ``N`` agents score at most ``ln(min(N, bins²)) / ln(bins²)``.
+    default), so ``N`` agents score at most ``ln(min(N, bins²)) / ln(bins²)``. Computed by
+    :func:`spin_envs.scenarios.coverage.spatial_entropy` on a batch of one.
 
     Args:
         bins: cells per axis.
@@ -159,15 +177,7 @@ def spatial_entropy(positions: ArrayLike, arena_size: float = 100.0, bins: int =
     """
     pos = _points("positions", positions)
     side = _positive("arena_size", arena_size)
-    n_bins = _count("bins", bins, 2)
-    cell = np.clip(np.floor(pos * (n_bins / side)).astype(np.int64), 0, n_bins - 1)
-    counts = np.bincount(cell[:, 0] * n_bins + cell[:, 1], minlength=n_bins * n_bins)
-    counts = counts[counts > 0].astype(np.float64)
-    n = float(pos.shape[0])
-    # H = ln N − Σ (c/N) ln c: exact for the two extremes (ln c = 0 when every agent has its
-    # own cell; c/N = 1 when all share one), where −Σ p ln p would be off by rounding.
-    entropy = np.log(n) - np.sum((counts / n) * np.log(counts))
-    return float(max(entropy, 0.0) / np.log(n_bins * n_bins))
+    return float(_coverage_entropy(pos[None], side, _count("bins", bins, 2))[0])
 
 
 def voronoi_areas(positions: ArrayLike, arena_size: float = 100.0, lattice: int = 32) -> NDArray[np.float64]:
@@ -205,7 +215,7 @@ def _distribution_rows(name: str, value: ArrayLike) -> NDArray[np.float64]:
 
 
 def action_as_distribution(actions: ArrayLike) -> NDArray[np.float64]:
-    """Reads actions as behaviour distributions, for policies that expose none (SPEC §4).
+    """Reads actions as behaviour distributions, for policies that expose none (the paper's rule).
 
     Args:
         actions: ``(N, 5)`` actions; negative entries count as 0.
@@ -303,7 +313,8 @@ def goal_balance(positions: ArrayLike, goals: ArrayLike) -> NDArray[np.int64]:
         ``(M,)`` integer counts summing to ``N``.
     """
     gl = _points("goals", goals)
-    owner = _distances_to(_points("positions", positions), gl).argmin(axis=1)
+    pos = _points("positions", positions)
+    owner = np.linalg.norm(pos[:, None, :] - gl[None, :, :], axis=-1).argmin(axis=1)
     return np.bincount(owner, minlength=gl.shape[0]).astype(np.int64)
 
 
@@ -370,42 +381,92 @@ def steps_to_fraction(trace: ArrayLike, fraction: float = 0.9, higher_is_better:
 
 
 def higher_is_better(scenario: Scenario) -> bool:
-    """Whether the scenario's task metric improves upwards (only Coverage's entropy does)."""
-    return _HIGHER_IS_BETTER[_scenario(scenario)]
+    """Whether the scenario's task metric improves upwards (``scenario.metric.direction``)."""
+    return resolve(scenario).metric.higher_is_better
 
 
-def task_metric(scenario: Scenario, positions: ArrayLike, targets: ArrayLike, arena_size: float = 100.0) -> float:
-    """The scenario's primary metric (SPEC §3).
+def task_metric(
+    scenario: Scenario,
+    positions: ArrayLike,
+    targets: ArrayLike,
+    arena_size: float = 100.0,
+    config: WorldConfig | None = None,
+) -> float:
+    """The scenario's primary metric (``scenario.metric``; docs/envs.md) of one state.
 
     Tracking: mean target distance; Coverage: spatial entropy (``targets`` unused);
-    MultiGoal: mean nearest-goal distance.
+    MultiGoal: mean nearest-goal distance; a registered scenario: its own.
 
     Args:
         targets: ``(M, 2)`` target (``M = 1``), anchors or goals.
+        config: The env's config, for a metric that reads more than the arena size;
+            ``None``: the scenario's defaults at ``arena_size``.
     """
-    name = _scenario(scenario)
-    if name == "coverage":
-        return spatial_entropy(positions, arena_size)
-    if name == "tracking":
-        return mean_target_distance(positions, targets)
-    return mean_nearest_goal_distance(positions, targets)
+    task = resolve(scenario)
+    pos, tgt = _points("positions", positions), _points("targets", targets)
+    return float(_scenario_metric(task, pos[None], tgt[None], arena_size, config)[0])
 
 
-def task_distances(scenario: Scenario, positions: ArrayLike, targets: ArrayLike) -> NDArray[np.float64]:
-    """Per-agent final distances behind P90 and MAD, shape ``(N,)``.
+def task_metric_series(
+    scenario: Scenario,
+    positions: ArrayLike,
+    targets: ArrayLike,
+    arena_size: float = 100.0,
+    config: WorldConfig | None = None,
+) -> NDArray[np.float64]:
+    """:func:`task_metric` of ``T`` states in one call of the scenario (an episode's trace).
+
+    Args:
+        positions: ``(T, N, 2)`` agent positions.
+        targets: ``(T, M, 2)`` targets at the same times.
+        config: As in :func:`task_metric`.
+
+    Returns:
+        ``(T,)`` metric values, equal to :func:`task_metric` state by state.
+    """
+    task = resolve(scenario)
+    pos = np.asarray(positions, dtype=np.float64)
+    tgt = np.asarray(targets, dtype=np.float64)
+    stacked = pos.ndim == tgt.ndim == 3 and pos.shape[0] == tgt.shape[0] >= 1 and pos.shape[2] == tgt.shape[2] == 2
+    if not stacked or pos.shape[1] < 1 or tgt.shape[1] < 1:
+        raise ValueError(
+            f"positions and targets must have shapes (T, N, 2) and (T, M, 2) with T, N, M >= 1, "
+            f"got {pos.shape} and {tgt.shape}"
+        )
+    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(tgt))):
+        raise ValueError("positions and targets must be finite, got NaN or inf")
+    return _scenario_metric(task, pos, tgt, arena_size, config)
+
+
+def _scenario_metric(
+    task: scenario_base.Scenario,
+    pos: NDArray[np.float64],
+    tgt: NDArray[np.float64],
+    arena_size: float,
+    config: WorldConfig | None,
+) -> NDArray[np.float64]:
+    cfg = config if config is not None else _metric_config(task, pos.shape[1], arena_size)
+    return np.asarray(task.task_metric(pos, tgt, cfg), dtype=np.float64)
+
+
+def task_distances(
+    scenario: Scenario, positions: ArrayLike, targets: ArrayLike, config: WorldConfig | None = None
+) -> NDArray[np.float64]:
+    """Per-agent final distances behind P90 and MAD, shape ``(N,)`` (``scenario.task_distances``).
 
     Tracking: to the target; MultiGoal: to the nearest goal; Coverage: to the nearest anchor.
 
     Args:
         targets: ``(M, 2)`` target (``M = 1``), anchors or goals.
+        config: The env's config; ``None``: the scenario's defaults.
     """
-    name = _scenario(scenario)
+    task = resolve(scenario)
+    pos = _points("positions", positions)
     tgt = _points("targets", targets)
-    if name == "tracking" and tgt.shape[0] != 1:
-        raise ValueError(f"targets for 'tracking' must have shape (1, 2), got shape {tgt.shape}")
-    return per_agent_nearest_goal_distance(positions, tgt)
+    cfg = config if config is not None else _metric_config(task, pos.shape[0], 100.0)
+    return np.asarray(task.task_distances(pos[None], tgt[None], cfg)[0], dtype=np.float64)
 
 
 def improvement(scenario: Scenario, initial: float, final: float) -> float:
-    """The tables' ``Δ``: ``initial − final`` (Coverage: ``final − initial``)."""
-    return float(final - initial) if higher_is_better(scenario) else float(initial - final)
+    """The tables' ``Δ``: ``initial − final``, or ``final − initial`` where higher is better (Coverage)."""
+    return resolve(scenario).metric.improvement(initial, final)

@@ -5,11 +5,15 @@ runs them and the tables and figures read the records back. Defaults are the pap
 
 | study | scenarios | N | seeds | stress |
 |---|---|---|---|---|
-| ``run`` (Table 1) | all three | 10 | 5 | none |
-| ``stress`` (Table 2) | all three | 25, 50, 75, 100 | 3 | none |
+| ``run`` (Table 1) | all | 10 | 5 | none |
+| ``stress`` (Table 2) | all | 25, 50, 75, 100 | 3 | none |
 | ``robustness`` (Figs 5–6) | Tracking, MultiGoal | 10 | 5 | σ ∈ {0, .5, 1, 2, 4} at r = 0; r ∈ {0, .1, .25, .4, .6} at σ = 0 |
-| ``scaling`` (Fig 4) | all three | 4, 8, 10, 16, 25, 32 | 3 | none |
-| ``diagnostics`` (Fig 2) | all three | 10 | 5 | none |
+| ``scaling`` (Fig 4) | all | 4, 8, 10, 16, 25, 32 | 3 | none |
+| ``diagnostics`` (Fig 2) | all | 10 | 5 | none |
+
+"All" is every scenario registered when the leaderboard is imported
+(``spin_envs.scenario_names()``: the three built-in ones); ``--scenarios`` takes any
+registered name or id.
 
 The default policies are SPIN, APF, CBBA, Lloyd and MAPPO; a default policy that cannot
 be built for a cell (MAPPO without a checkpoint, a module not installed) is left out with
@@ -29,11 +33,15 @@ from typing import Any
 import spin_envs
 from leaderboard.evaluate import EpisodeSpec
 from leaderboard.factories import build_policy, is_third_party, validate_policy_name
+from leaderboard.scenarios import resolve
 
 __all__ = ["DEFAULTS", "DEFAULT_POLICIES", "Plan", "SweepConfig", "build_plan", "validate_scenario"]
 
 DEFAULT_POLICIES: tuple[str, ...] = ("spin", "apf", "cbba", "lloyd", "mappo")
-ALL_SCENARIOS: tuple[str, ...] = ("tracking", "coverage", "multi_goal")
+#: Every scenario registered when the leaderboard is imported: the built-in ones.
+ALL_SCENARIOS: tuple[str, ...] = tuple(spin_envs.scenario_names())
+#: The scenarios of the paper's Figs 5–6 (noise and dropout).
+ROBUSTNESS_SCENARIOS: tuple[str, ...] = ("tracking", "multi_goal")
 COUPLINGS: tuple[str, ...] = ("product", "interference")
 
 
@@ -42,7 +50,7 @@ class SweepConfig:
     """The grid of a study.
 
     Attributes:
-        scenarios: Scenario names.
+        scenarios: Scenario names (default: :data:`ALL_SCENARIOS`).
         policies: Built-in names or ``module:factory``.
         policies_explicit: Whether the user named the policies (then none is left out).
         seeds: Episode seeds.
@@ -73,7 +81,7 @@ DEFAULTS: dict[str, SweepConfig] = {
     "run": SweepConfig(),
     "stress": SweepConfig(seeds=(0, 1, 2), n_agents=(25, 50, 75, 100)),
     "robustness": SweepConfig(
-        scenarios=("tracking", "multi_goal"), noise=(0.0, 0.5, 1.0, 2.0, 4.0), dropout=(0.0, 0.1, 0.25, 0.4, 0.6)
+        scenarios=ROBUSTNESS_SCENARIOS, noise=(0.0, 0.5, 1.0, 2.0, 4.0), dropout=(0.0, 0.1, 0.25, 0.4, 0.6)
     ),
     "scaling": SweepConfig(seeds=(0, 1, 2), n_agents=(4, 8, 10, 16, 25, 32)),
     "diagnostics": SweepConfig(),
@@ -96,13 +104,7 @@ def validate_scenario(name: str) -> str:
     Raises:
         ValueError: naming the valid scenarios.
     """
-    if name in ALL_SCENARIOS:
-        return name
-    if name in spin_envs.REGISTRY:
-        return spin_envs.REGISTRY[name].env_cls.scenario.name
-    raise ValueError(
-        f"unknown scenario {name!r}: expected one of {list(ALL_SCENARIOS)} or {sorted(spin_envs.REGISTRY)}"
-    )
+    return resolve(name).name
 
 
 def _policy_rows(name: str, couplings: Sequence[str], mapper: str) -> list[dict[str, Any]]:

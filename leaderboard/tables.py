@@ -2,10 +2,12 @@
 
 Each builder returns ``(markdown_rows, csv_rows, columns)``: the Markdown rows carry
 ``mean ± std`` strings for reading, the CSV rows the plain numbers (``_std`` columns
-alongside). ``±`` is the population standard deviation over seeds (SPEC §4). Rows from
+alongside). ``±`` is the population standard deviation over seeds. Rows from
 the paper (``leaderboard/data/paper_table{1,2}.csv``) follow the matching rows of this run,
 marked ``paper`` in the ``Source`` column; they are shown only for the paper's
 configuration (T = 120, no noise, no dropout; SPIN in ``product`` mode with the paper's mapper).
+Scenario labels, metric columns and their order come from the registered scenarios
+(:mod:`leaderboard.scenarios`); a record of a scenario that is not registered is an error.
 """
 
 from __future__ import annotations
@@ -16,10 +18,10 @@ from typing import Any
 import numpy as np
 
 from leaderboard.factories import display_name
+from leaderboard.scenarios import StressColumn, ordered_scenarios, scenario_label, stress_columns
 from leaderboard.store import load_paper_table
 
 __all__ = [
-    "SCENARIO_LABELS",
     "diagnostics_table",
     "group_records",
     "label",
@@ -31,7 +33,6 @@ __all__ = [
 ]
 
 Rows = list[dict[str, Any]]
-SCENARIO_LABELS = {"tracking": "Tracking", "coverage": "Dispersion", "multi_goal": "Multi-Goal"}
 
 
 def label(record: Mapping[str, Any]) -> str:
@@ -85,9 +86,9 @@ def table1(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]
     paper = {(p["scenario"], p["method"]): p for p in load_paper_table("table1")}
     md: Rows = []
     csv: Rows = []
-    order = {s: i for i, s in enumerate(SCENARIO_LABELS)}
     groups = group_records(records, lambda r: (r["scenario"], label(r), *(r.get(f) for f in extra)))
-    for key in sorted(groups, key=lambda k: order.get(k[0], 99)):
+    order = _scenario_rank(k[0] for k in groups)
+    for key in sorted(groups, key=lambda k: order[k[0]]):
         g = groups[key]
         scenario, method = key[0], key[1]
         stats = {
@@ -103,7 +104,7 @@ def table1(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]
             )
         }
         base = {
-            "Scenario": SCENARIO_LABELS.get(scenario, scenario),
+            "Scenario": scenario_label(scenario),
             "Method": method,
             "Source": "spin-bench",
             **{f: g[0].get(f) for f in extra},
@@ -169,20 +170,18 @@ def table1(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]
     return md, csv, columns
 
 
-_STRESS_COLUMNS = {
-    "tracking": [("Track dist.", "final", True), ("Track P90", "p90", False), ("Track MAD", "mad", False)],
-    "coverage": [("Disp. ent.", "final", True)],
-    "multi_goal": [("Multi dist.", "final", True), ("Multi P90", "p90", False), ("Multi MAD", "mad", False)],
-}
-_PAPER2 = {
-    "Track dist.": "track_dist",
-    "Track P90": "track_p90",
-    "Track MAD": "track_mad",
-    "Disp. ent.": "cover_entropy",
-    "Multi dist.": "multi_dist",
-    "Multi P90": "multi_p90",
-    "Multi MAD": "multi_mad",
-}
+def _scenario_rank(names: Iterable[str]) -> dict[str, int]:
+    """Position of each scenario name in registration order (an unregistered one raises)."""
+    return {name: i for i, name in enumerate(ordered_scenarios(names))}
+
+
+def _paper_cell(ref: Mapping[str, Any], column: StressColumn) -> tuple[float, float | None] | None:
+    """The paper's ``(mean, std)`` of a Table 2 column (std ``None`` where it shows none);
+    ``None`` for a scenario the paper did not run."""
+    key = column.paper_key
+    if column.with_std:
+        return (ref[f"{key}_mean"], ref[f"{key}_std"]) if f"{key}_mean" in ref else None
+    return (ref[key], None) if key in ref else None
 
 
 def stress_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]:
@@ -192,9 +191,10 @@ def stress_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list
     csv: Rows = []
     groups = group_records(records, lambda r: (r["n_agents"], label(r)))
     columns = ["N", "Method", "Source", "Seeds"]
-    present = [s for s in _STRESS_COLUMNS if any(r["scenario"] == s for r in records)]
+    present = ordered_scenarios(r["scenario"] for r in records)
+    shown = {s: stress_columns(s) for s in present}
     for s in present:
-        columns += [c for c, _, _ in _STRESS_COLUMNS[s]]
+        columns += [c.header for c in shown[s]]
     for n, method in sorted(groups, key=lambda k: k[0]):
         g = groups[(n, method)]
         row_md: dict[str, Any] = {
@@ -206,7 +206,7 @@ def stress_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list
         row_csv = dict(row_md)
         for s in present:
             sub = [r for r in g if r["scenario"] == s]
-            for col, metric, with_std in _STRESS_COLUMNS[s]:
+            for col, metric, with_std, _ in shown[s]:
                 stat = _stat(sub, metric) if sub else None  # (mean, std); None: no run of this scenario
                 row_md[col] = None if stat is None else (_pm(*stat) if with_std else round(stat[0], 2))
                 row_csv[col] = None if stat is None else stat[0]
@@ -219,13 +219,13 @@ def stress_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list
             p_md: dict[str, Any] = {"N": n, "Method": display_name(g[0]["policy"]), "Source": "paper", "Seeds": 3}
             p_csv = dict(p_md)
             for s in present:
-                for col, _, with_std in _STRESS_COLUMNS[s]:
-                    name = _PAPER2[col]
-                    mean = ref[f"{name}_mean"] if with_std else ref[name]
-                    p_md[col] = _pm(mean, ref[f"{name}_std"]) if with_std else mean
-                    p_csv[col] = mean
-                    if with_std:
-                        p_csv[f"{col} std"] = ref[f"{name}_std"]
+                for c in shown[s]:
+                    cell = _paper_cell(ref, c)  # None: the paper did not run this scenario
+                    mean, std = (None, None) if cell is None else cell
+                    p_md[c.header] = _pm(mean, std) if mean is not None and std is not None else mean
+                    p_csv[c.header] = mean
+                    if c.with_std:
+                        p_csv[f"{c.header} std"] = std
             md.append(p_md)
             csv.append(p_csv)
     return md, csv, columns
@@ -250,7 +250,7 @@ def robustness_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, 
         degradation = (mean / ref[0] - 1.0) * 100.0 if ref and ref[0] else None
         shift = ent - ref[1] if ref else None
         base = {
-            "Scenario": SCENARIO_LABELS.get(scenario, scenario),
+            "Scenario": scenario_label(scenario),
             "Method": method,
             "σ": sigma,
             "r": rate,
@@ -277,14 +277,13 @@ def scaling_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, lis
     md: Rows = []
     csv: Rows = []
     groups = group_records(records, lambda r: (r["scenario"], label(r), r["n_agents"]))
-    for key in sorted(
-        groups, key=lambda k: (list(SCENARIO_LABELS).index(k[0]) if k[0] in SCENARIO_LABELS else 9, k[1], k[2])
-    ):
+    order = _scenario_rank(k[0] for k in groups)
+    for key in sorted(groups, key=lambda k: (order[k[0]], k[1], k[2])):
         g = groups[key]
         step = _stat(g, "controller_step_s", lambda r: r["timing"])
         loop = _stat(g, "loop_s", lambda r: r["timing"])
         final = _stat(g, "final")
-        base = {"Scenario": SCENARIO_LABELS.get(key[0], key[0]), "Method": key[1], "N": key[2], "Seeds": len(g)}
+        base = {"Scenario": scenario_label(key[0]), "Method": key[1], "N": key[2], "Seeds": len(g)}
         md.append({**base, "Controller ms/step": step[0] * 1e3, "Full loop s": loop[0], "Final": _pm(*final)})
         csv.append(
             {
@@ -309,7 +308,7 @@ def diagnostics_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows,
             m: _stat(g, m)
             for m in ("final", "clique_count_final", "clique_size_final", "policy_entropy", "path_length")
         }
-        base = {"Scenario": SCENARIO_LABELS.get(scenario, scenario), "Method": method, "Seeds": len(g)}
+        base = {"Scenario": scenario_label(scenario), "Method": method, "Seeds": len(g)}
         md.append(
             {
                 **base,

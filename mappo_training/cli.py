@@ -19,7 +19,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from mappo_training.config import SCENARIOS, TrainConfig
+import spin_envs
+from mappo_training.config import TrainConfig
 
 
 def _parse_set(items: list[str]) -> dict[str, Any]:
@@ -43,7 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog=__doc__.split("Examples::", 1)[1],
     )
-    parser.add_argument("--scenario", required=True, choices=SCENARIOS, help="scenario short name")
+    parser.add_argument(
+        "--scenario", required=True, choices=spin_envs.scenario_names(), help="registered scenario short name"
+    )
     parser.add_argument(
         "--frames",
         type=int,

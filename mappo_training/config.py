@@ -6,7 +6,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-SCENARIOS = ("tracking", "coverage", "multi_goal")
+import spin_envs
 
 #: The trainer's evaluation seeds. Training seeds are >= 10**6, so they never meet these nor the
 #: leaderboard's seeds (0 … 4).
@@ -37,8 +37,9 @@ class TrainConfig:
     (each holding ``n_agents`` agent samples for the shared actor).
     """
 
-    scenario: str = "tracking"
-    """Scenario short name: ``"tracking"``, ``"coverage"`` or ``"multi_goal"``."""
+    scenario: str = field(default_factory=lambda: spin_envs.scenario_names()[0])
+    """Short name of a registered scenario (``spin_envs.scenario_names()``); default the first
+    registered, Tracking."""
 
     n_agents: int = 10
     """Number of agents ``N``; the shared actor is trained for this ``N``."""
@@ -89,10 +90,11 @@ class TrainConfig:
     """Factor on the env's shaped team reward before GAE (keeps values near unit scale)."""
 
     agent_credit: bool = True
-    """Credit agent ``i`` for its own part of the team reward (``batched_env.credit_rewards``:
-    Tracking/MultiGoal ``R + (D − d_i)/10``, whose mean over agents is the team reward; Coverage the
-    difference reward ``R − R_{−i}``) and let the critic value each agent (``state()`` plus the
-    agent's own observation). ``False``: the pure team reward and one team value for every agent."""
+    """Credit agent ``i`` for its own part of the team reward (the scenario's ``agent_credit``:
+    by default ``R + (D − d_i)/(10·s)``, whose mean over agents is the team reward, as in Tracking
+    and MultiGoal; Coverage's is the difference reward ``R − R_{−i}``) and let the critic value each
+    agent (``state()`` plus the agent's own observation). ``False``: the pure team reward and one
+    team value for every agent."""
 
     coverage_credit: str = "difference"
     """Coverage's per-agent credit with ``agent_credit``: ``"difference"`` (``R − R_{−i}``) or
@@ -137,7 +139,8 @@ class TrainConfig:
     """Seeds of the evaluation episodes; must be below 10⁶ so that training never uses them."""
 
     def __post_init__(self) -> None:
-        _req(self.scenario in SCENARIOS, "scenario", self.scenario, f"one of {list(SCENARIOS)}")
+        names = spin_envs.scenario_names()
+        _req(self.scenario in names, "scenario", self.scenario, f"one of {names}")
         for name in (
             "n_agents",
             "total_frames",

@@ -2,9 +2,9 @@
 
 Each evaluation seed ``s`` resets one env copy with ``reset_arrays(seed=s)`` and runs
 ``max_cycles`` (120) steps with the actor's mean action. The scores come from the
-env's ground truth: ``task_metric()`` at the first and last step (SPEC §3) and the
-Lloyd coverage cost of :func:`lloyd_cost` (SPEC §4, "beyond the paper"). This is a
-trainer-side check; the leaderboard's common evaluator scores the shipped policies
+env's ground truth: the scenario's task metric (``task_metric()``) at the first and last
+step and the Lloyd coverage cost of :func:`lloyd_cost` (beyond the paper; see
+docs/leaderboard.md). This is a trainer-side check; the leaderboard's common evaluator scores the shipped policies
 through :class:`mappo_training.policy.MappoPolicy`.
 """
 
@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 import spin_envs
+from spin_envs.scenarios.base import arena_lattice
 
 #: Lattice points per axis for :func:`lloyd_cost` (the 32×32 lattice of the Voronoi metric).
 LLOYD_LATTICE = 32
@@ -33,8 +34,7 @@ def lloyd_cost(positions: NDArray[np.floating], arena_size: float, lattice: int 
         arena_size: Arena side ``L``; the grid is ``linspace(0, L, lattice)`` per axis.
         lattice: Grid points per axis.
     """
-    axis = np.linspace(0.0, arena_size, lattice)
-    points = np.stack(np.meshgrid(axis, axis, indexing="ij"), axis=-1).reshape(-1, 2)
+    points = arena_lattice(arena_size, lattice)
     dist, _ = cKDTree(np.asarray(positions, dtype=np.float64)).query(points, k=1)
     return float(np.mean(dist**2))
 

@@ -17,7 +17,7 @@ state the Lloyd controller reads: the descent direction of the coverage cost, wh
 shared MLP cannot derive from its own local observation.
 
 Critic: ``state (…, S) → features → MLP → V (…, 1)``, broadcast to every agent
-``(…, N, 1)`` (one team value, SPEC §7). The features are the scaled state plus every
+``(…, N, 1)`` (one team value, as in the paper's MAPPO baseline; docs/mappo.md). The features are the scaled state plus every
 agent's position relative to every target (``N·M·2``), which the critic would
 otherwise have to learn to subtract. With ``per_agent=True`` (agent credit, see
 ``TrainConfig.agent_credit``) the shared MLP instead takes ``[features, own scaled

@@ -6,7 +6,8 @@ Usage::
 
 writes ``docs/mappo_<scenario>.png`` per run: the mean training episode return (team
 reward summed over 120 steps) and the deterministic evaluation's final task metric
-(and, for Coverage, the Lloyd coverage cost) against team frames.
+(and, for a coverage task such as Coverage, the Lloyd coverage cost) against team frames.
+Labels come from the run's scenario (``spin_envs.get_scenario``).
 """
 
 from __future__ import annotations
@@ -16,11 +17,8 @@ import csv
 import json
 from pathlib import Path
 
-METRIC_LABEL = {
-    "tracking": "final mean distance to target ↓",
-    "coverage": "final spatial entropy ↑",
-    "multi_goal": "final mean distance to goal ↓",
-}
+import spin_envs
+from spin_envs.scenarios.base import Scenario
 
 
 def _read(path: Path) -> dict[str, list[float]]:
@@ -46,12 +44,17 @@ def plot_run(run_dir: str | Path, out_dir: str | Path) -> Path:
     run_dir, out_dir = Path(run_dir), Path(out_dir)
     summary = json.loads((run_dir / "summary.json").read_text())
     scenario = summary["scenario"]
+    task = spin_envs.get_scenario(scenario)
+    coverage_task = task.target_kind == "anchor"  # the Lloyd cost is its smooth score
     train, ev = _read(run_dir / "train_log.csv"), _read(run_dir / "eval_log.csv")
     for log in (train, ev):
         log["frames"] = [f / 1000 for f in log["frames"]]
-    credit = summary["config"].get("agent_credit", False) and scenario == "coverage"
-    ret_label = "training return (difference reward)" if credit else "training episode return"
-    panels = 3 if scenario == "coverage" else 2
+    # The default credit averages to the team reward; a scenario's own credit (Coverage's
+    # difference reward) does not, so its return is labelled as such.
+    own_credit = type(task).agent_credit is not Scenario.agent_credit
+    credit = summary["config"].get("agent_credit", False) and own_credit
+    ret_label = "training return (per-agent credit)" if credit else "training episode return"
+    panels = 3 if coverage_task else 2
     fig, axes = plt.subplots(1, panels, figsize=(4.2 * panels, 3.4), constrained_layout=True)
     axes[0].plot(train["frames"], train["episode_return"], lw=1)
     axes[0].set(xlabel="team frames (thousands)", ylabel=ret_label, title=f"{scenario}: return")
@@ -59,10 +62,10 @@ def plot_run(run_dir: str | Path, out_dir: str | Path) -> Path:
     axes[1].axhline(ev["initial_mean"][0], ls="--", c="grey", lw=1, label="initial state")
     axes[1].set(
         xlabel="team frames (thousands)",
-        ylabel=METRIC_LABEL[scenario],
+        ylabel=f"final {task.metric.description} {task.metric.arrow}",
         title=f"eval (deterministic, {_seed_label(summary)})",
     )
-    if scenario == "coverage":
+    if coverage_task:
         axes[2].errorbar(ev["frames"], ev["lloyd_final_mean"], yerr=ev["lloyd_final_std"], lw=1, capsize=2)
         axes[2].axhline(ev["lloyd_initial_mean"][0], ls="--", c="grey", lw=1, label="initial state")
         axes[2].set(xlabel="team frames (thousands)", ylabel="final Lloyd cost H ↓", title="Lloyd coverage cost")

@@ -1,19 +1,24 @@
-"""APF-Velocity: the paper's artificial-potential-field baseline (SPEC §6).
+"""APF-Velocity: the paper's artificial-potential-field baseline (docs/baselines.md).
 
 Per step and agent, all agents at once::
 
     u_i = k_a (goal_i − x_i) + k_r Σ_{j ≠ i, d_ij ≤ 15} (x_i − x_j) / max(d_ij, 1)³ + k_b B(x_i)
 
 with ``B`` the soft inward wall field of margin 18
-(:func:`~spin_policies.base.boundary_field`). The goal is the target itself in
-Tracking (a ring of radius ``ring_radius`` around it, 0 by default as in the paper's
-row), a ring slot of radius 6.5 around the nearest goal in MultiGoal (slot index = rank
-by agent index among the agents of that goal) and the ranked anchor in Coverage (the
-same rule as SPIN, :func:`~spin_policies.targets.ranked_anchor_goals`).
+(:func:`~spin_policies.base.boundary_field`). The goal comes from the scenario's goal
+points by what they are (``Scenario.target_kind``, :func:`~spin_policies.targets.assign_goals`):
+points to follow (``"target"``, Tracking's target) give a ring of radius ``ring_radius``
+around the nearest (0 by default, as in the paper's row: the target itself); points to
+split over (``"goal"``, MultiGoal) a ring slot of radius ``slot_radius`` = 6.5 around the
+nearest goal (slot index = rank by agent index among the agents of that goal); anchors
+(Coverage) the ranked anchor, the same rule as SPIN
+(:func:`~spin_policies.targets.ranked_anchor_goals`).
 
 ``u`` becomes the behaviour distribution ``P = [(1 − pin)·dir(u), pin]`` over
 ``[N, S, E, W, pin]`` and the action ``[P_pin, P_W, P_E, P_S, P_N]``; the policy entropy
-is that of ``P``. Constants are the paper's; each scenario has its own gains.
+is that of ``P``. Constants are the paper's; each scenario has its own gains, and a
+scenario the paper did not run takes those of the built-in scenario with the same target
+kind (:func:`~spin_policies.base.per_scenario`).
 """
 
 from __future__ import annotations
@@ -29,11 +34,13 @@ from spin_policies.base import (
     BasePolicy,
     FloatArray,
     JointView,
+    PolicyContext,
     boundary_field,
     control_to_distribution,
     distribution_to_action,
+    per_scenario,
 )
-from spin_policies.targets import ranked_anchor_goals, ring_slots_multigoal, tracking_ring
+from spin_policies.targets import assign_goals
 
 
 def _check_nonneg(owner: str, name: str, value: float) -> None:
@@ -77,15 +84,18 @@ class ApfGains:
 
 @dataclass(frozen=True)
 class ApfConfig:
-    """APF-Velocity configuration; defaults are the paper's (SPEC §6).
+    """APF-Velocity configuration; defaults are the paper's.
+
+    The gains are per scenario, one field named after each built-in scenario; a scenario
+    without a field takes the gains of the built-in one whose targets are of its kind.
 
     Attributes:
         tracking: Gains in Tracking, ``(k_a, k_r, k_b, pin) = (0.95, 16, 0.55, 0.05)``.
         multi_goal: Gains in MultiGoal, ``(0.92, 14, 0.40, 0.05)``.
         coverage: Gains in Coverage, ``(0.55, 18, 0.85, 0.08)``.
-        ring_radius: Tracking: radius of the ring of slots around the target
-            (0: every agent is attracted to the target itself, the paper's row).
-        slot_radius: MultiGoal: radius of each goal's ring of slots.
+        ring_radius: Points to follow (Tracking's target): radius of the ring of slots
+            around it (0: every agent is attracted to the target itself, the paper's row).
+        slot_radius: Points to split over (MultiGoal's goals): radius of each goal's ring of slots.
         repulsion_radius: Only peers within this distance repel.
         boundary_margin: Width ``m`` of the wall field.
     """
@@ -99,27 +109,17 @@ class ApfConfig:
     boundary_margin: float = 18.0
 
     def __post_init__(self) -> None:
-        for name in ("tracking", "multi_goal", "coverage"):
-            if not isinstance(getattr(self, name), ApfGains):
-                raise TypeError(f"ApfConfig.{name} must be an ApfGains, got {type(getattr(self, name)).__name__}")
+        for f in fields(self):
+            if isinstance(f.default, ApfGains) and not isinstance(getattr(self, f.name), ApfGains):
+                raise TypeError(f"ApfConfig.{f.name} must be an ApfGains, got {type(getattr(self, f.name)).__name__}")
         _check_nonneg("ApfConfig", "ring_radius", self.ring_radius)
         _check_nonneg("ApfConfig", "slot_radius", self.slot_radius)
         _check_positive("ApfConfig", "repulsion_radius", self.repulsion_radius)
         _check_positive("ApfConfig", "boundary_margin", self.boundary_margin)
 
-    def gains(self, scenario: str) -> ApfGains:
-        """The gains for ``scenario``."""
-        return getattr(self, scenario)
-
-
-def scenario_goals(view: JointView, scenario: str, ring_radius: float, slot_radius: float) -> FloatArray:
-    """Each agent's goal ``(N, 2)`` for APF (from its own target estimates, see :mod:`~spin_policies.targets`)."""
-    x = view.positions
-    if scenario == "tracking":
-        return tracking_ring(view.targets[:, 0, :], len(x), ring_radius)
-    if scenario == "multi_goal":
-        return ring_slots_multigoal(x, view.targets, slot_radius)
-    return ranked_anchor_goals(x, view.targets)
+    def ring(self, target_kind: str) -> float:
+        """Slot-ring radius around the points of a ``target_kind`` (unused for anchors)."""
+        return self.slot_radius if target_kind == "goal" else self.ring_radius
 
 
 def radial_pair_sum(
@@ -172,7 +172,7 @@ def apf_repulsion(positions: FloatArray, radius: float) -> FloatArray:
 
 
 class ApfPolicy(BasePolicy):
-    """APF-Velocity (SPEC §6), stateless; see the module docstring for the control law.
+    """APF-Velocity, stateless; see the module docstring for the control law.
 
     Args:
         context: What the policy knows of the env.
@@ -183,12 +183,16 @@ class ApfPolicy(BasePolicy):
 
     config_cls = ApfConfig
 
+    def __init__(self, context: PolicyContext, config: ApfConfig | None = None) -> None:
+        super().__init__(context, config)
+        self.gains: ApfGains = per_scenario(self.config, self.task, ApfGains)
+
     def control(self, view: JointView) -> FloatArray:
         """The control vector ``u`` ``(N, 2)``."""
-        cfg, ctx = self.config, self.context
-        g = cfg.gains(ctx.scenario)
+        cfg, ctx, g = self.config, self.context, self.gains
         x = view.positions
-        goal = scenario_goals(view, ctx.scenario, cfg.ring_radius, cfg.slot_radius)
+        kind = self.task.target_kind
+        goal = assign_goals(kind, x, self.goal_points(view), cfg.ring(kind))
         return (
             g.attraction * (goal - x)
             + g.repulsion * apf_repulsion(x, cfg.repulsion_radius)
@@ -196,5 +200,5 @@ class ApfPolicy(BasePolicy):
         )
 
     def _act(self, view: JointView) -> tuple[FloatArray, FloatArray]:
-        p = control_to_distribution(self.control(view), self.config.gains(self.context.scenario).pin)
+        p = control_to_distribution(self.control(view), self.gains.pin)
         return distribution_to_action(p), p

@@ -9,16 +9,18 @@ relative target entries.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
+import spin_envs
+from spin_envs.config import WorldConfig
 from spin_envs.core import obs_dim, observation_layout
+from spin_envs.scenarios.base import Scenario
 
 FloatArray = NDArray[np.float64]
-SCENARIOS = ("tracking", "coverage", "multi_goal")
 
 #: Behaviour order used by SPIN and the baselines' distributions.
 BEHAVIOURS = ("N", "S", "E", "W", "pin")
@@ -45,13 +47,15 @@ class PolicyContext:
     """What a policy may know about the env besides observations: its config.
 
     Attributes:
-        scenario: ``"tracking"``, ``"coverage"`` or ``"multi_goal"``.
+        scenario: Short name of a registered scenario (``spin_envs.scenario_names()``).
         n_agents: Number of agents ``N``.
         n_targets: Number of target points ``M`` in an observation.
         k_max: Peer slots per observation.
         arena_size: Arena side ``L``.
         sense_radius: Sensing radius.
         agents: Agent names in index order.
+        config: The env's config; ``None`` (a context written by hand) stands for the
+            scenario's defaults at these sizes (see :attr:`world_config`).
     """
 
     scenario: str
@@ -61,6 +65,7 @@ class PolicyContext:
     arena_size: float
     sense_radius: float
     agents: tuple[str, ...]
+    config: WorldConfig | None = field(default=None, repr=False)
 
     @classmethod
     def from_env(cls, env: Any) -> PolicyContext:
@@ -79,6 +84,7 @@ class PolicyContext:
             arena_size=float(cfg.arena_size),
             sense_radius=float(cfg.sense_radius),
             agents=tuple(base.possible_agents),
+            config=cfg,
         )
 
     @property
@@ -89,6 +95,20 @@ class PolicyContext:
     def scale(self) -> float:
         """``L / 100``: scenario coordinates scale with the arena."""
         return self.arena_size / 100.0
+
+    @property
+    def task(self) -> Scenario:
+        """The scenario object: what its targets are (``target_kind``), its goal points."""
+        return resolve_scenario(self.scenario)
+
+    @property
+    def world_config(self) -> WorldConfig:
+        """The env's config, or the scenario's defaults at this context's sizes."""
+        if self.config is not None:
+            return self.config
+        return self.task.config_cls(
+            n_agents=self.n_agents, arena_size=self.arena_size, sense_radius=self.sense_radius, k_max=self.k_max
+        )
 
 
 @dataclass(frozen=True)
@@ -179,7 +199,7 @@ def direction_weights(u: FloatArray) -> FloatArray:
 
 
 def control_to_distribution(u: FloatArray, pin: float) -> FloatArray:
-    """The baselines' map ``u → P = [(1 − pin)·dir(u), pin]`` ``(N, 5)`` (SPEC §6)."""
+    """The baselines' map ``u → P = [(1 − pin)·dir(u), pin]`` ``(N, 5)`` (docs/baselines.md)."""
     return np.concatenate([(1.0 - pin) * direction_weights(u), np.full((len(u), 1), pin)], axis=1)
 
 
@@ -196,11 +216,51 @@ def pairwise(positions: FloatArray) -> tuple[FloatArray, FloatArray]:
     return diff, np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
 
 
-def check_scenario(scenario: str) -> str:
-    """Validate a scenario name."""
-    if scenario not in SCENARIOS:
-        raise ValueError(f"scenario={scenario!r} is invalid: expected one of {list(SCENARIOS)}")
-    return scenario
+def resolve_scenario(scenario: str) -> Scenario:
+    """The registered scenario object of a short name or id.
+
+    Raises:
+        ValueError: naming ``scenario`` and the registered names.
+    """
+    try:
+        return spin_envs.get_scenario(scenario)
+    except (KeyError, ValueError, TypeError):
+        raise ValueError(
+            f"scenario={scenario!r} is invalid: expected one of {spin_envs.scenario_names()} or a registered id"
+        ) from None
+
+
+def per_scenario(config: Any, scenario: Scenario, kind: type | tuple[type, ...], suffix: str = "") -> Any:
+    """A policy constant that the paper gives per scenario, from the policy's config.
+
+    The config holds one field per scenario, named after it (``ApfConfig.tracking``, or
+    ``LloydConfig.tracking_sigma`` with ``suffix="_sigma"``). A scenario without its own
+    field (one registered by a user) takes the field of the built-in scenario whose targets
+    are of the same kind (``Scenario.target_kind``: Tracking's for ``"target"``, MultiGoal's
+    for ``"goal"``, Coverage's for ``"anchor"``).
+
+    Args:
+        config: The policy's config dataclass.
+        scenario: The scenario to serve.
+        kind: Type(s) of the per-scenario fields (``ApfGains``; ``(int, float)``).
+        suffix: What follows the scenario name in the field names.
+
+    Raises:
+        ValueError: if neither the scenario nor a scenario of its target kind has a field.
+    """
+    own = getattr(config, f"{scenario.name}{suffix}", None)
+    if isinstance(own, kind):
+        return own
+    registered = spin_envs.scenario_names()
+    for f in fields(config):
+        name = f.name.removesuffix(suffix)
+        if f.name.endswith(suffix) and name in registered and isinstance(getattr(config, f.name), kind):
+            if spin_envs.get_scenario(name).target_kind == scenario.target_kind:
+                return getattr(config, f.name)
+    raise ValueError(
+        f"{type(config).__name__} has no constants for scenario {scenario.name!r} "
+        f"(target_kind={scenario.target_kind!r}) nor for a scenario of that target kind"
+    )
 
 
 class BasePolicy:
@@ -217,8 +277,9 @@ class BasePolicy:
     config_cls: type = object
 
     def __init__(self, context: PolicyContext, config: Any = None) -> None:
-        check_scenario(context.scenario)
+        self.task = resolve_scenario(context.scenario)
         self.context = context
+        self._world: WorldConfig | None = None
         self.config = config if config is not None else self.config_cls()
         if not isinstance(self.config, self.config_cls):
             raise TypeError(f"config must be a {self.config_cls.__name__}, got {type(self.config).__name__}")
@@ -258,6 +319,14 @@ class BasePolicy:
     def behaviour_distribution(self) -> FloatArray | None:
         """``(N, 5)`` distribution over ``[N, S, E, W, pin]`` behind the last action."""
         return self._distribution
+
+    def goal_points(self, view: JointView) -> FloatArray:
+        """Each agent's estimates of the points to head for ``(N, G, 2)``: the scenario's
+        ``goal_points`` of the agent's own target estimates (the targets themselves for the
+        built-in scenarios)."""
+        if self._world is None:
+            self._world = self.context.world_config
+        return self.task.goal_points(view.targets, self._world)
 
     def _act(self, view: JointView) -> tuple[FloatArray, FloatArray]:
         raise NotImplementedError

@@ -1,9 +1,12 @@
-"""Auction baselines: the paper's Distributed Auction-CBBA and a sensing-local CBAA (SPEC §6).
+"""Auction baselines: the paper's Distributed Auction-CBBA and a sensing-local CBAA (docs/baselines.md).
 
-**Slots.** Every target carries a ring of ``⌈N/M⌉`` slots at angles ``2πj/count`` (so
-``N`` slots at radius 9 around the Tracking target, ``⌈N/3⌉`` per goal at 6.5 in
-MultiGoal, ``⌈N/9⌉`` per anchor at 2.5 in Coverage), in target order; slot ``j`` of
-target ``m`` has index ``m·count + j``.
+**Slots.** Every goal point of the scenario (``Scenario.goal_points``: its targets, for the
+built-in scenarios) carries a ring of ``⌈N/M⌉`` slots at angles ``2πj/count`` (so ``N``
+slots at radius 9 around the Tracking target, ``⌈N/3⌉`` per goal at 6.5 in MultiGoal,
+``⌈N/9⌉`` per anchor at 2.5 in Coverage), in target order; slot ``j`` of target ``m`` has
+index ``m·count + j``. The ring radius and pin are per scenario; a scenario the paper did
+not run takes those of the built-in scenario with the same target kind
+(:func:`~spin_policies.base.per_scenario`).
 
 **Auction** (:func:`auction_assign`, :class:`CbbaPolicy`, as the paper ran it). Benefit
 ``b_ij = −‖x_i − s_j‖``; each step, from scratch: every unassigned agent proposes to its
@@ -35,7 +38,7 @@ estimate of the slot's target (see :mod:`spin_policies.targets`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 from numpy.typing import NDArray
@@ -51,6 +54,7 @@ from spin_policies.base import (
     boundary_field,
     control_to_distribution,
     distribution_to_action,
+    per_scenario,
 )
 from spin_policies.targets import consensus, ring_offsets
 
@@ -86,7 +90,7 @@ class CbbaSlots:
 
 @dataclass(frozen=True)
 class CbbaConfig:
-    """Auction-CBBA configuration; defaults are the paper's (SPEC §6).
+    """Auction-CBBA configuration; defaults are the paper's.
 
     Attributes:
         tracking: Tracking slots: ``N`` at radius 9, pin 0.04.
@@ -111,9 +115,9 @@ class CbbaConfig:
     consensus_rounds: int = 3
 
     def __post_init__(self) -> None:
-        for name in ("tracking", "multi_goal", "coverage"):
-            if not isinstance(getattr(self, name), CbbaSlots):
-                raise TypeError(f"CbbaConfig.{name} must be a CbbaSlots, got {type(getattr(self, name)).__name__}")
+        for f in fields(self):
+            if isinstance(f.default, CbbaSlots) and not isinstance(getattr(self, f.name), CbbaSlots):
+                raise TypeError(f"CbbaConfig.{f.name} must be a CbbaSlots, got {type(getattr(self, f.name)).__name__}")
         for name in ("attraction", "repulsion", "boundary"):
             _check("CbbaConfig", name, getattr(self, name))
         _check("CbbaConfig", "boundary_margin", self.boundary_margin, 1e-9)
@@ -201,11 +205,8 @@ class CbbaPolicy(BasePolicy):
         super().__init__(context, config)
         self._bids: FloatArray | None = None
         self.assignment: IntArray | None = None
-
-    @property
-    def slots(self) -> CbbaSlots:
-        """The scenario's slot settings."""
-        return getattr(self.config, self.context.scenario)
+        #: The scenario's slot settings.
+        self.slots: CbbaSlots = per_scenario(self.config, self.task, CbbaSlots)
 
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
@@ -225,10 +226,11 @@ class CbbaPolicy(BasePolicy):
 
     def _act(self, view: JointView) -> tuple[FloatArray, FloatArray]:
         cfg, ctx, x = self.config, self.context, view.positions
-        slots, owner, offsets = slot_layout(consensus(view.targets), ctx.n_agents, self.slots.radius)
+        points = self.goal_points(view)
+        slots, owner, offsets = slot_layout(consensus(points), ctx.n_agents, self.slots.radius)
         dist = slot_distances(x, slots)
         self.assignment = self._assign(view, dist)
-        goal = view.targets[np.arange(len(x)), owner[self.assignment]] + offsets[self.assignment]
+        goal = points[np.arange(len(x)), owner[self.assignment]] + offsets[self.assignment]
         u = (
             cfg.attraction * (goal - x)
             + cfg.repulsion * cbba_repulsion(x)

@@ -11,12 +11,14 @@ centres (at least ``⌈8√N⌉`` per axis); each lattice point goes to its near
 lattice point (possible only when two agents nearly coincide) keeps its position as
 its centroid.
 
-**Density.** Coverage uses the uniform density, the classical Lloyd algorithm. For
-Tracking and MultiGoal we generalise with a density concentrated at the targets,
-``φ(q) = Σ_m exp(−‖q − t_m‖² / (2σ²))`` with ``σ`` = ``tracking_sigma`` (8) or
-``multi_goal_sigma`` (6); the agents then settle in a centroidal tessellation of that
-density: a cluster around each target, spread over the targets, which is what both
-tasks ask for.
+**Density.** A coverage task (anchors, ``Scenario.target_kind == "anchor"``: Coverage)
+uses the uniform density, the classical Lloyd algorithm. Where the scenario's points are to
+be reached (targets or goals: Tracking, MultiGoal) we generalise with a density
+concentrated at its goal points, ``φ(q) = Σ_m exp(−‖q − t_m‖² / (2σ²))`` with ``σ`` =
+``tracking_sigma`` (8) or ``multi_goal_sigma`` (6) (a scenario without its own ``σ`` takes
+that of the built-in scenario with the same target kind); the agents then settle in a
+centroidal tessellation of that density: a cluster around each target, spread over the
+targets, which is what both tasks ask for.
 The weights are normalised per cell in log space, so a cell far from every target,
 where ``φ`` underflows, still has a well-defined centroid: its lattice points nearest
 the targets, which pulls its agent towards them.
@@ -47,6 +49,7 @@ from spin_policies.base import (
     PolicyContext,
     control_to_distribution,
     distribution_to_action,
+    per_scenario,
 )
 from spin_policies.targets import consensus
 
@@ -143,7 +146,7 @@ def gaussian_log_density(points: FloatArray, centres: FloatArray, sigma: float) 
 
 
 class LloydPolicy(BasePolicy):
-    """Lloyd coverage control, with a target-concentrated density in Tracking and MultiGoal.
+    """Lloyd coverage control, with a target-concentrated density where targets are to be reached.
 
     Stateless; see the module docstring. ``centroids`` holds the last step's ``(N, 2)`` centroids.
 
@@ -159,14 +162,17 @@ class LloydPolicy(BasePolicy):
         side = max(self.config.lattice, math.ceil(8 * math.sqrt(context.n_agents)))
         self._points = lattice_points(context.arena_size, side)
         self.centroids: FloatArray | None = None
+        # Anchors of a coverage task: uniform density; points to reach: a Gaussian of width σ.
+        uniform = self.task.target_kind == "anchor"
+        self.sigma: float | None = (
+            None if uniform else float(per_scenario(self.config, self.task, (int, float), "_sigma"))
+        )
 
     def log_density(self, view: JointView) -> FloatArray | None:
-        """The log-density on the lattice ``(Q,)``; ``None`` (uniform) in Coverage."""
-        scenario = self.context.scenario
-        if scenario == "coverage":
+        """The log-density on the lattice ``(Q,)``; ``None`` (uniform) for a coverage task."""
+        if self.sigma is None:
             return None
-        sigma = self.config.tracking_sigma if scenario == "tracking" else self.config.multi_goal_sigma
-        return gaussian_log_density(self._points, consensus(view.targets), sigma)
+        return gaussian_log_density(self._points, consensus(self.goal_points(view)), self.sigma)
 
     def _act(self, view: JointView) -> tuple[FloatArray, FloatArray]:
         cfg, x = self.config, view.positions

@@ -32,8 +32,8 @@ class RandomPolicy(BasePolicy):
 
     ``reset(seed)`` reseeds the generator (``reset()`` without a seed keeps it running);
     the global NumPy RNG is never used. Its behaviour distribution is the action
-    normalised to sum 1, reordered to ``[N, S, E, W, pin]`` (SPEC §4's rule for policies
-    without one).
+    normalised to sum 1, reordered to ``[N, S, E, W, pin]`` (the leaderboard's rule for
+    policies without one, docs/leaderboard.md).
 
     Args:
         context: What the policy knows of the env.

@@ -1,4 +1,4 @@
-"""SPIN: the paper's per-step pipeline (SPEC §5), vectorised over agents and cliques.
+"""SPIN: the paper's per-step pipeline (docs/spin.md), vectorised over agents and cliques.
 
 Stages: (1) task signal, (2) frozen mapper, (3) coverage-aware modulation, (4) bounded
 Radon–Nikodým reweighting of persistent amplitudes, (5) capped mutual-kNN topology and
@@ -25,7 +25,7 @@ from spin_policies import tensor
 from spin_policies.base import BasePolicy, FloatArray, JointView, direction_weights
 from spin_policies.fields import Method, repulsion
 from spin_policies.mapper import load_mapper
-from spin_policies.targets import ranked_anchor_goals, ring_slots_multigoal, tracking_ring
+from spin_policies.targets import assign_goals
 from spin_policies.topology import Topology, build_topology
 
 Coupling = Literal["product", "interference"]
@@ -63,7 +63,7 @@ PAPER_GAINS: Mapping[str, ScenarioGains] = MappingProxyType(
 
 @dataclass(frozen=True)
 class SpinConfig:
-    """SPIN's constants (SPEC §5); the defaults reproduce the paper.
+    """SPIN's constants; the defaults reproduce the paper.
 
     Attributes:
         coupling: ``"product"`` (the prototype, a no-op tensor layer) or ``"interference"``.
@@ -78,7 +78,8 @@ class SpinConfig:
         coupling_strength: Branch weight ``β`` of the interference state.
         reconcile_iters: Weiszfeld iteration cap.
         reconcile_tol: Weiszfeld stopping tolerance.
-        gains: Per-scenario signal and mixing constants.
+        gains: Per-scenario signal and mixing constants, keyed by scenario name (the paper's
+            for the three built-in scenarios); a scenario without gains is an error.
     """
 
     coupling: Coupling = "product"
@@ -148,7 +149,14 @@ class SpinPolicy(BasePolicy):
     def __init__(self, context, config: SpinConfig | None = None) -> None:
         super().__init__(context, config)
         self.mapper = load_mapper(self.config.mapper)
-        self.gains = self.config.gains[context.scenario]
+        if self.task.name not in self.config.gains:
+            raise ValueError(
+                f"SPIN has no gains for scenario {self.task.name!r}: SpinConfig.gains has "
+                f"{sorted(self.config.gains)}; pass gains={{**PAPER_GAINS, {self.task.name!r}: ScenarioGains(...)}}"
+            )
+        self.gains = self.config.gains[self.task.name]
+        # What the targets are selects the goal rule, the phases and the coverage stages.
+        self._kind = self.task.target_kind
         self._amplitudes = uniform_amplitudes(context.n_agents)
         self._topology: Topology | None = None
 
@@ -171,14 +179,9 @@ class SpinPolicy(BasePolicy):
     def signal(self, view: JointView) -> FloatArray:
         """Stage 1: the task signal ``s`` ``(N, 2)``."""
         x, ctx, g = view.positions, self.context, self.gains
-        targets = view.targets  # (N, M, 2): each agent's own estimates
+        points = self.goal_points(view)  # (N, M, 2): each agent's own estimates
         rep = repulsion(x, self.config.repulsion_length, self.config.repulsion_method)
-        if ctx.scenario == "tracking":
-            goal = tracking_ring(targets[:, 0, :], ctx.n_agents, g.ring_radius * ctx.scale)
-        elif ctx.scenario == "multi_goal":
-            goal = ring_slots_multigoal(x, targets, g.ring_radius * ctx.scale)
-        else:
-            goal = ranked_anchor_goals(x, targets)
+        goal = assign_goals(self._kind, x, points, g.ring_radius * ctx.scale)
         return g.attraction * (goal - x) + g.repulsion * rep
 
     # ------------------------------------------------------------- stages 6-7
@@ -223,19 +226,19 @@ class SpinPolicy(BasePolicy):
     def phases(self, members: NDArray[np.intp], positions: FloatArray) -> FloatArray:
         """Mode-dependent phases ``θ`` ``(B, m, 5)`` of the interference branch.
 
-        Tracking: ``θ(pin) = π/m``; MultiGoal: ``θ_k(cardinal) = kπ/m`` (``k = 1…m``,
-        the member's place in its clique) and ``θ(pin) = π``; Coverage: ``θ = π`` on
-        the cardinal directions that point towards the clique's other members.
+        By the scenario's target kind: points to follow (Tracking) ``θ(pin) = π/m``; points
+        to split over (MultiGoal) ``θ_k(cardinal) = kπ/m`` (``k = 1…m``, the member's place
+        in its clique) and ``θ(pin) = π``; anchors (Coverage) ``θ = π`` on the cardinal
+        directions that point towards the clique's other members.
         """
         b, m = members.shape
         theta = np.zeros((b, m, 5))
-        scenario = self.context.scenario
-        if scenario == "tracking":
+        if self._kind == "target":
             theta[..., 4] = np.pi / m
-        elif scenario == "multi_goal":
+        elif self._kind == "goal":
             theta[..., :4] = (np.arange(1, m + 1) * np.pi / m)[None, :, None]
             theta[..., 4] = np.pi
-        else:
+        else:  # "anchor" (assign_goals has refused any other kind)
             x = positions[members]  # (B, m, 2)
             others = (x.sum(axis=1, keepdims=True) - x) / (m - 1)
             towards = np.einsum("bmk,ck->bmc", others - x, CARDINALS)
@@ -245,7 +248,7 @@ class SpinPolicy(BasePolicy):
     # ---------------------------------------------------------------- the step
     def _act(self, view: JointView) -> tuple[FloatArray, FloatArray]:
         cfg, ctx = self.config, self.context
-        coverage = ctx.scenario == "coverage"
+        coverage = self._kind == "anchor"
         s = self.signal(view)
         nu = self.mapper(s)
         if coverage:

@@ -42,7 +42,7 @@ Params = dict[str, NDArray[np.float64]]
 
 @dataclass(frozen=True)
 class PaperRecipe:
-    """The prototype's recipe (SPEC §5 stage 2)."""
+    """The prototype's recipe for SPIN's stage-2 mapper (docs/mapper.md)."""
 
     hidden: int = 8
     """Hidden units."""

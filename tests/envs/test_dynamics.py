@@ -1,6 +1,7 @@
 """The world step against a plain-loop reference, and its invariants from random states.
 
-The references are written from SPEC §2 (steps 1–3) and, for step 4, from the
+The references are written from the world step of docs/envs.md ("Body exclusion and its
+tolerance": velocity update and cap, move, wall clamp) and, for step 4, from the
 docstrings of ``spin_envs.core.resolve_overlaps`` (``exclusion="vectorized"``, Jacobi
 sweeps) and ``spin_envs.exclusion`` (``exclusion="sequential"``, the prototype's
 pair-by-pair double loop), as one Python loop per agent and per pair.
@@ -34,7 +35,7 @@ DENSITY = {"paper": lambda n: 100.0 * math.sqrt(n / 10), "crowded": lambda n: 10
 
 # ------------------------------------------------------------------ reference
 def reference_step(positions, velocities, actions, cfg: WorldConfig):
-    """SPEC §2 steps 1–4 as plain loops over agents and pairs."""
+    """The world step (velocity, move, walls, body exclusion) as plain loops over agents and pairs."""
     n, side, gap = len(positions), cfg.arena_size, cfg.min_distance
     x = [[float(p[0]), float(p[1])] for p in positions]
     v = [[float(q[0]), float(q[1])] for q in velocities]

@@ -209,7 +209,8 @@ def test_scenario_dispatch() -> None:
     np.testing.assert_allclose(m.task_distances("coverage", pos, anchors), [1.0, 3.0])
     np.testing.assert_allclose(m.task_distances("tracking", pos, [[0.0, 4.0]]), [4.0, 6.0])
     assert m.task_metric("multi_goal", pos, anchors) == pytest.approx(2.0)
-    assert [m.higher_is_better(s) for s in m.SCENARIOS] == [False, True, False]
+    assert m.SCENARIOS[:3] == ("tracking", "coverage", "multi_goal")  # then any registered later
+    assert [m.higher_is_better(s) for s in m.SCENARIOS[:3]] == [False, True, False]
     assert m.improvement("tracking", 10.0, 4.0) == 6.0
     assert m.improvement("coverage", 0.4, 0.5) == pytest.approx(0.1)
     for call in (
@@ -219,8 +220,11 @@ def test_scenario_dispatch() -> None:
     ):
         with pytest.raises(ValueError, match="'tracking', 'coverage', 'multi_goal'"):
             call()
-    with pytest.raises(ValueError, match="targets for 'tracking'"):
-        m.task_distances("tracking", pos, anchors)
+    # The scenario's own metric: Tracking's distance is to the nearest target point, as Coverage's.
+    np.testing.assert_allclose(m.task_distances("tracking", pos, anchors), [1.0, 3.0])
+    assert m.task_metric("spin/MultiGoal-v0", pos, anchors) == m.task_metric("multi_goal", pos, anchors)
+    with pytest.raises(ValueError, match="targets must be an array of shape"):
+        m.task_distances("tracking", pos, [0.0, 4.0, 1.0])
 
 
 @pytest.mark.parametrize(
