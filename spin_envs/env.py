@@ -243,9 +243,18 @@ class SwarmEnv(ParallelEnv):
         return dict(zip(self.possible_agents, obs, strict=True))
 
     # ----------------------------------------------------------------- render
-    def render(self) -> NDArray[np.uint8] | None:
-        """``rgb_array``: an ``(H, W, 3)`` uint8 frame; ``human``: a pygame window."""
-        if self.render_mode is None:
+    def render(self, mode: str | None = None) -> NDArray[np.uint8] | None:
+        """``rgb_array``: an ``(H, W, 3)`` uint8 frame; ``human``: a pygame window.
+
+        Args:
+            mode: ``None`` renders in the env's ``render_mode``; a mode from
+                ``metadata["render_modes"]`` renders this call in that mode (the older
+                PettingZoo signature, which RLlib's ``ParallelPettingZooEnv.render`` still calls).
+        """
+        if mode is not None and mode not in self.metadata["render_modes"]:
+            raise ValueError(f"mode={mode!r} is invalid: expected None or one of {self.metadata['render_modes']}")
+        mode = mode or self.render_mode
+        if mode is None:
             return None
         from spin_envs.render import Renderer
 
@@ -253,7 +262,7 @@ class SwarmEnv(ParallelEnv):
             cfg = self.config
             self._renderer = Renderer(cfg.arena_size, cfg.body_radius, cfg.sense_radius, k_max=cfg.k_max)
         frame = self._renderer.frame(self.world.positions[0], self.world.targets[0], self.scenario)
-        if self.render_mode == "human":
+        if mode == "human":
             self._renderer.show(frame, self.metadata["render_fps"])
             return None
         return frame

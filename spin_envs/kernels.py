@@ -75,8 +75,9 @@ def _build_grid(p, cell, side):  # pragma: no cover - compiled
     """
     n = p.shape[0]
     # A hair wider than asked, so that rounding in ``p / cell`` never splits a pair at the
-    # query radius across non-adjacent cells; capped at 1024 cells per axis.
-    cell = max(cell * 1.000001, side / 1023.0)
+    # query radius across non-adjacent cells.
+    # At most about 2·√N cells per axis: finer grids cost more to clear than they save.
+    cell = max(cell * 1.000001, side / min(1023.0, max(1.0, 2.0 * math.sqrt(n))))
     width = int(side / cell) + 1
     cx = np.empty(n, np.int64)
     cy = np.empty(n, np.int64)
@@ -97,7 +98,7 @@ def _build_grid(p, cell, side):  # pragma: no cover - compiled
     return cx, cy, start, members, width
 
 
-@_jit
+@_inline
 def _later_candidates(a, cx, cy, start, members, width, out):  # pragma: no cover - compiled
     """Agents ``b > a`` in the 3 × 3 cells around agent ``a``'s cell, ascending, into ``out``; returns the count."""
     count = 0
@@ -107,9 +108,13 @@ def _later_candidates(a, cx, cy, start, members, width, out):  # pragma: no cove
             for k in range(start[c], start[c + 1]):
                 b = members[k]
                 if b > a:
-                    out[count] = b
+                    # Insertion sort: a handful of candidates, so cheaper than a sort call.
+                    q = count
+                    while q > 0 and out[q - 1] > b:
+                        out[q] = out[q - 1]
+                        q -= 1
+                    out[q] = b
                     count += 1
-    out[:count].sort()
     return count
 
 
@@ -175,20 +180,22 @@ def _two_largest_sum(values):  # pragma: no cover - compiled
 
 @_jit
 def _sequential_grid(x, v, gap, limit, factor, side, sweeps, moved):  # pragma: no cover - compiled
-    # Candidates of a sweep come from a grid built on the positions at its start, with cells
-    # ``gap + slack`` wide. A pair that overlaps when it is visited was closer than
-    # ``gap + moved_a + moved_b`` at the start, so the grid holds it as long as no two agents
-    # moved more than ``slack`` in total; otherwise the sweep is redone with a wider slack.
+    # Candidates of every sweep come from one grid built on the positions before the first,
+    # with cells ``gap + slack`` wide. A pair that overlaps when it is visited was closer than
+    # ``gap + moved_a + moved_b`` at the start (``moved`` sums each agent's pushes), so the
+    # grid holds it as long as no two agents moved more than ``slack`` in total; otherwise
+    # the exclusion is redone from the start with a wider slack.
     n = x.shape[0]
     slack = gap
     reach2 = limit * limit * (1.0 + 1e-9)
     out = np.empty(n, np.int64)
-    for _ in range(sweeps):
-        while True:
-            x0 = x.copy()
-            v0 = v.copy()
-            moved[:] = 0.0
-            cx, cy, start, members, width = _build_grid(x0, gap + slack, side)
+    x0 = x.copy()
+    v0 = v.copy()
+    while True:
+        moved[:] = 0.0
+        cx, cy, start, members, width = _build_grid(x0, gap + slack, side)
+        complete = True
+        for _ in range(sweeps):
             pushed = False
             for a in range(n - 1):
                 count = _later_candidates(a, cx, cy, start, members, width, out)
@@ -197,13 +204,16 @@ def _sequential_grid(x, v, gap, limit, factor, side, sweeps, moved):  # pragma: 
                     if _may_push(x, a, b, reach2) and _push_pair(x, v, a, b, gap, limit, factor, side, moved):
                         pushed = True
             top = _two_largest_sum(moved)
-            if top <= slack:
+            if top > slack:
+                complete = False
                 break
-            x[:] = x0
-            v[:] = v0
-            slack = 2.0 * top + gap
-        if not pushed:
+            if not pushed:
+                break
+        if complete:
             return
+        x[:] = x0
+        v[:] = v0
+        slack = 2.0 * top + gap
 
 
 @_jit
@@ -357,7 +367,7 @@ def _insert(d2, j, best_d2, best_j, count, k):  # pragma: no cover - compiled
     return count
 
 
-@_jit
+@_inline
 def _select_dense(p, i, r2, k, best_d2, best_j):  # pragma: no cover - compiled
     """Top-``k`` peers of agent ``i`` among all agents of one copy ``p`` ``(N, 2)``; returns the count."""
     count = 0
@@ -371,7 +381,7 @@ def _select_dense(p, i, r2, k, best_d2, best_j):  # pragma: no cover - compiled
     return count
 
 
-@_jit
+@_inline
 def _select_grid(p, i, r2, k, best_d2, best_j, cx, cy, start, members, width):  # pragma: no cover - compiled
     """Top-``k`` peers of agent ``i`` among the agents of the 3 × 3 cells around its own; returns the count."""
     count = 0
@@ -423,7 +433,7 @@ def nearest_peers(pos, radius, k, side, index, mask):  # pragma: no cover - comp
                     mask[e, i, q] = True
 
 
-@_jit
+@_inline
 def _write_agent(pos, vel, tgt, e, i, count, best_j, k, obs):  # pragma: no cover - compiled
     m = tgt.shape[1]
     t_end = 4 + 2 * m

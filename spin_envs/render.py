@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from gymnasium.error import DependencyNotInstalled
 from numpy.typing import NDArray
 
 from spin_envs import core
@@ -129,8 +130,13 @@ class Renderer:
         """Blit a frame to a pygame window (``render_mode="human"``)."""
         try:
             import pygame
-        except ImportError as err:  # pragma: no cover - depends on the extra
-            raise ImportError("render_mode='human' needs pygame: pip install 'spin-bench[render]'") from err
+        except ImportError as err:
+            # Gymnasium's own error type, so that check_env and gymnasium users see the usual message.
+            raise DependencyNotInstalled(
+                "render_mode='human' needs pygame, which is not installed: pip install 'spin-bench[render]', "
+                "or render with render_mode='rgb_array'. (gymnasium's check_env makes an env in every declared "
+                "render mode, 'human' included; check_env(env, skip_render_check=True) checks the rest without it.)"
+            ) from err
         if self._screen is None:
             pygame.init()
             self._screen = pygame.display.set_mode((self.size, self.size))

@@ -70,7 +70,7 @@ def test_same_step_autoreset_hands_back_the_final_observation() -> None:
     vec.reset(seed=9)
     single.reset_arrays(seed=9)
     actions = np.full((2, 10, 5), 0.5)
-    for t in range(3):
+    for _ in range(3):
         obs, _, _, truncated, infos = vec.step(actions)
         last, _, done = single.step_arrays(actions[0])
     assert truncated.all() and done

@@ -1,0 +1,181 @@
+"""Batched-world throughput: team-steps per second against VMAS and JaxMARL, side by side.
+
+A *team-step* is one step of one copy (all ``N`` agents). spin-bench is timed through the
+Gymnasium vector env (``spin_envs.make_vec``), observations included, Tracking, both
+exclusion modes; VMAS 1.5 ``simple_spread`` through ``env.step`` on the CPU; JaxMARL's MPE
+``simple_spread`` (``SimpleSpreadMPE``) through a jitted, vmapped ``env.step`` and a
+``lax.scan`` rollout, in a separate interpreter (``--jaxmarl-python``; it needs its own
+environment because JaxMARL pins an older Gymnasium). Everything runs on one thread
+(``OMP_NUM_THREADS=1``, ``torch.set_num_threads(1)``, XLA's single-threaded Eigen).
+
+Actions are drawn before the clock starts and episodes never end inside a timed block
+(resets off the clock, as VMAS, whose ``step`` never resets). Each figure is the best of
+``--repeats`` blocks: the least disturbed by other load on a shared machine. The process
+CPU time of the same block is printed beside the wall figure.
+
+Usage::
+
+    OMP_NUM_THREADS=1 python benchmarks/vec_step.py
+    OMP_NUM_THREADS=1 python benchmarks/vec_step.py --jaxmarl-python /path/to/venv/bin/python --json out.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+import spin_envs
+
+JAX_SCRIPT = r"""
+import json, sys, time
+import jax, jax.numpy as jnp
+from jaxmarl.environments.mpe import SimpleSpreadMPE
+n, sizes, steps, repeats = int(sys.argv[1]), json.loads(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+env = SimpleSpreadMPE(num_agents=n, num_landmarks=n, max_steps=10**6)
+out = {}
+for e in sizes:
+    keys = jax.random.split(jax.random.PRNGKey(0), e)
+    obs, state = jax.vmap(env.reset)(keys)
+    acts = {a: jax.random.uniform(jax.random.PRNGKey(i), (steps, e, 5)) for i, a in enumerate(env.agents)}
+    step = jax.jit(jax.vmap(env.step, in_axes=(0, 0, 0)))
+    def rollout(state, key):
+        def body(carry, t):
+            s, k = carry
+            k, sub = jax.random.split(k)
+            a = {name: acts[name][t] for name in env.agents}
+            _, s, r, _, _ = jax.vmap(env.step, in_axes=(0, 0, 0))(jax.random.split(sub, e), s, a)
+            return (s, k), r[env.agents[0]].sum()
+        return jax.lax.scan(body, (state, key), jnp.arange(steps))
+    scan = jax.jit(rollout)
+    step_keys = jax.random.split(jax.random.PRNGKey(1), e)
+    a0 = {name: acts[name][0] for name in env.agents}
+    jax.block_until_ready(step(step_keys, state, a0))
+    jax.block_until_ready(scan(state, jax.random.PRNGKey(2)))
+    best_step = best_scan = float("inf")
+    for _ in range(repeats):
+        s, t0 = state, time.perf_counter()
+        for t in range(steps):
+            _, s, r, _, _ = step(step_keys, s, {name: acts[name][t] for name in env.agents})
+        jax.block_until_ready(r)
+        best_step = min(best_step, (time.perf_counter() - t0) / steps)
+        t0 = time.perf_counter()
+        jax.block_until_ready(scan(state, jax.random.PRNGKey(2)))
+        best_scan = min(best_scan, (time.perf_counter() - t0) / steps)
+    out[str(e)] = {"step": e / best_step, "scan": e / best_scan}
+print(json.dumps({"jax": jax.__version__, "rates": out}))
+"""
+
+
+def best_of(block: Callable[[], None], steps: int, repeats: int) -> tuple[float, float]:
+    """Best wall and CPU seconds per step over ``repeats`` blocks of ``steps`` steps."""
+    wall = cpu = float("inf")
+    for _ in range(repeats):
+        w0, c0 = time.perf_counter(), time.process_time()
+        block()
+        wall = min(wall, (time.perf_counter() - w0) / steps)
+        cpu = min(cpu, (time.process_time() - c0) / steps)
+    return wall, cpu
+
+
+def time_spin(e: int, n: int, exclusion: str, steps: int, repeats: int) -> tuple[float, float]:
+    """Team-steps/s (wall, CPU) of ``make_vec("spin/Tracking-v0")`` at ``E`` copies of ``N`` agents."""
+    side = 100.0 * (n / 10) ** 0.5 if n > 10 else 100.0
+    vec = spin_envs.make_vec(
+        "spin/Tracking-v0", num_envs=e, n_agents=n, arena_size=side, exclusion=exclusion, max_cycles=10**9
+    )
+    vec.reset(seed=0)
+    actions = np.random.default_rng(0).random((steps, e, n, 5)).astype(np.float32)
+    vec.step(actions[0])  # compiled kernels are loaded before the clock starts
+
+    def block() -> None:
+        for t in range(steps):
+            vec.step(actions[t])
+
+    wall, cpu = best_of(block, steps, repeats)
+    return e / wall, e / cpu
+
+
+def time_vmas(e: int, n: int, steps: int, repeats: int) -> tuple[float, float]:
+    """Team-steps/s (wall, CPU) of VMAS ``simple_spread`` on the CPU."""
+    import torch
+    import vmas
+
+    torch.set_num_threads(1)
+    env = vmas.make_env("simple_spread", num_envs=e, device="cpu", continuous_actions=True, n_agents=n, seed=0)
+    env.reset()
+    gen = torch.Generator().manual_seed(0)
+    actions = [[torch.rand(e, 2, generator=gen) * 2 - 1 for _ in range(n)] for _ in range(steps)]
+    env.step(actions[0])
+
+    def block() -> None:
+        for t in range(steps):
+            env.step(actions[t])
+
+    wall, cpu = best_of(block, steps, repeats)
+    return e / wall, e / cpu
+
+
+def time_jaxmarl(python: str, n: int, sizes: list[int], steps: int, repeats: int) -> dict[str, Any]:
+    """JaxMARL rates (team-steps/s) per ``E``, from a separate interpreter with JaxMARL installed."""
+    env = {**os.environ, "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"}
+    done = subprocess.run(
+        [python, "-c", JAX_SCRIPT, str(n), json.dumps(sizes), str(steps), str(repeats)],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=True,
+    )
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[1, 16, 256, 1024, 4096], help="copies E at N = 10")
+    parser.add_argument("--steps", type=int, default=40, help="steps per timed block")
+    parser.add_argument("--repeats", type=int, default=5, help="timed blocks per figure (the best is kept)")
+    parser.add_argument("--no-vmas", action="store_true", help="skip VMAS")
+    parser.add_argument("--jaxmarl-python", default=None, help="python of an environment with jaxmarl and jax")
+    parser.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    args = parser.parse_args(argv)
+    if os.environ.get("OMP_NUM_THREADS") != "1":
+        print("note: set OMP_NUM_THREADS=1 for one-thread figures", file=sys.stderr)
+    print(f"# {platform.processor() or platform.machine()}, Python {platform.python_version()}, one thread")
+    jax = time_jaxmarl(args.jaxmarl_python, 10, args.sizes, args.steps, args.repeats) if args.jaxmarl_python else None
+    rows: list[dict[str, Any]] = []
+    cases = [(e, 10) for e in args.sizes] + [(64, 100)]
+    header = "| E | N | spin sequential | spin vectorized | VMAS | JaxMARL step | JaxMARL scan | sequential / VMAS |"
+    print(header)
+    print("|" + "---:|" * (header.count("|") - 1))
+    for e, n in cases:
+        seq = time_spin(e, n, "sequential", args.steps, args.repeats)
+        vec = time_spin(e, n, "vectorized", args.steps, args.repeats)
+        vm = None if args.no_vmas else time_vmas(e, n, args.steps, args.repeats)
+        jr = jax["rates"].get(str(e)) if jax and n == 10 else None
+        row = {"E": e, "N": n, "sequential": seq, "vectorized": vec, "vmas": vm, "jaxmarl": jr}
+        rows.append(row)
+        cells = [
+            f"{seq[0]:,.0f} ({seq[1]:,.0f})",
+            f"{vec[0]:,.0f} ({vec[1]:,.0f})",
+            f"{vm[0]:,.0f} ({vm[1]:,.0f})" if vm else "–",
+            f"{jr['step']:,.0f}" if jr else "–",
+            f"{jr['scan']:,.0f}" if jr else "–",
+            f"{seq[0] / vm[0]:.1f}×" if vm else "–",
+        ]
+        print(f"| {e} | {n} | " + " | ".join(cells) + " |", flush=True)
+    print("team-steps/s, wall clock (process CPU time); best of", args.repeats, "blocks of", args.steps, "steps")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"rows": rows, "jax": jax and jax["jax"]}, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
