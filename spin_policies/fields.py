@@ -58,11 +58,20 @@ def _pair_sum(x: FloatArray, radius: float, length: float, near: float | None) -
 
 
 def repulsion_dense(x: FloatArray, length: float) -> FloatArray:
-    """All pairs, exact: ``(N, 2)``."""
-    diff = x[:, None, :] - x[None, :, :]
-    w, _ = _weights(diff, length)
+    """All pairs, exact: ``(N, 2)``.
+
+    One ``(N, N)`` array per coordinate: broadcasting ``(N, 1, 2) − (1, N, 2)`` runs numpy's
+    inner loop over the length-2 axis and costs up to twice as much.
+    """
+    dx = x[:, 0:1] - x[:, 0]  # (N, N): x_i − x_j
+    dy = x[:, 1:2] - x[:, 1]
+    d = np.sqrt(dx * dx + dy * dy)
+    w = np.exp(d / -length) / np.maximum(d, 1.0)
     np.fill_diagonal(w, 0.0)
-    return np.einsum("ij,ijk->ik", w, diff)
+    out = np.empty((len(x), 2))
+    out[:, 0] = (w * dx).sum(axis=1)
+    out[:, 1] = (w * dy).sum(axis=1)
+    return out
 
 
 def repulsion_mesh(x: FloatArray, length: float, near: float = 45.0, spacing: float = 3.0) -> FloatArray:

@@ -99,7 +99,11 @@ def reconcile_batched(
         raise ValueError(f"mask must have shape {(n_agents, n_slots)}, got {valid.shape}")
     if max_iter < 0 or tol < 0 or weight_floor <= 0:
         raise ValueError(f"need max_iter >= 0, tol >= 0, weight_floor > 0; got {max_iter}, {tol}, {weight_floor}")
-    rc = project_psd_unit_trace(rc)
+    # Only filled slots are projected and measured: padding slots carry weight 0, and
+    # measuring them would only add eigendecompositions.
+    projected = np.zeros_like(rc)
+    projected[valid] = project_psd_unit_trace(rc[valid])
+    rc = projected
     norm2 = np.sum(np.abs(a) ** 2, axis=-1)
     rho = np.einsum("is,it->ist", a, np.conj(a)) / np.where(norm2 > 0, norm2, 1.0)[:, None, None]
     rho[norm2 <= 0] = np.eye(d) / d
@@ -108,7 +112,9 @@ def reconcile_batched(
         if active.size == 0:
             break
         cur, targets, m_act = rho[active], rc[active], valid[active]
-        dist = np.where(m_act, trace_distance(cur[:, None], targets), 0.0)
+        rows, cols = np.nonzero(m_act)
+        dist = np.zeros(m_act.shape)
+        dist[rows, cols] = trace_distance(cur[rows], targets[rows, cols])
         moving = ~(dist.max(axis=1) <= tol)
         active, cur, targets, m_act, dist = active[moving], cur[moving], targets[moving], m_act[moving], dist[moving]
         if active.size == 0:

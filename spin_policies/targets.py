@@ -104,8 +104,9 @@ def anchor_ranking(positions: FloatArray, anchors: FloatArray) -> IntArray:
     if len(positions) > DENSE_MAX:
         gap, _ = cKDTree(positions).query(anchors, k=1)
     else:
-        diff = anchors[:, None, :] - positions[None, :, :]
-        gap = np.sqrt(np.einsum("mnk,mnk->mn", diff, diff)).min(axis=1)
+        dx = anchors[:, 0:1] - positions[:, 0]  # (M, N), one array per coordinate (cheaper than (M, N, 2))
+        dy = anchors[:, 1:2] - positions[:, 1]
+        gap = np.sqrt(dx * dx + dy * dy).min(axis=1)
     return np.argsort(-gap, kind="stable")
 
 
@@ -146,8 +147,9 @@ def nearest_goal_ranks(positions: FloatArray, goals: FloatArray) -> tuple[IntArr
         rank: ``(N,)`` rank ``r_i`` of agent ``i`` among the agents of ``g_i``, by agent index.
         count: ``(N,)`` head-count ``n_{g_i}``.
     """
-    diff = positions[:, None, :] - goals[None, :, :]
-    nearest = np.einsum("nmk,nmk->nm", diff, diff).argmin(axis=1)
+    dx = positions[:, 0:1] - goals[:, 0]  # (N, M)
+    dy = positions[:, 1:2] - goals[:, 1]
+    nearest = (dx * dx + dy * dy).argmin(axis=1)
     order = np.argsort(nearest, kind="stable")
     counts = np.bincount(nearest, minlength=len(goals))
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])

@@ -257,17 +257,13 @@ def _as_batch_vectors(name: str, value: ArrayLike, batched: bool) -> CArray:
 
 def _two_branch_cores(psi: CArray, phi: CArray, beta: CArray) -> list[CArray]:
     """Cores of ``⊗psi_k + beta·⊗phi_k`` for psi, phi (B, m, d) and beta (B,); χ = 2."""
-    n_batch, m, _ = psi.shape
+    m = psi.shape[1]
     if m == 1:
         return [(psi[:, 0] + beta[:, None] * phi[:, 0])[:, None, :, None]]
     first = np.stack([psi[:, 0], beta[:, None] * phi[:, 0]], axis=-1)[:, None]
-    eye = np.eye(2)
-    cores = [first]
-    for k in range(1, m - 1):
-        branches = np.stack([psi[:, k], phi[:, k]], axis=1)  # (B, 2, d)
-        cores.append(branches[:, :, :, None] * eye[None, :, None, :])
-    cores.append(np.stack([psi[:, -1], phi[:, -1]], axis=1)[..., None])
-    return cores
+    branches = np.stack([psi, phi], axis=2)  # (B, m, 2, d): both branches of every member at once
+    middle = branches[:, 1:-1, :, :, None] * np.eye(2)[:, None, :]  # (B, m - 2, 2, d, 2), diag(psi_k, phi_k)
+    return [first, *middle.swapaxes(0, 1), branches[:, -1, :, :, None]]
 
 
 def product_cores_batched(amplitudes: ArrayLike) -> list[CArray]:

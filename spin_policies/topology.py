@@ -58,8 +58,9 @@ def knn_within(positions: FloatArray, radius: float, k: int) -> tuple[IntArray, 
 
 def _squared_distances(positions: FloatArray) -> FloatArray:
     """``(N, N)`` squared distances with ``inf`` on the diagonal (no self-neighbours)."""
-    diff = positions[None, :, :] - positions[:, None, :]
-    d2 = np.einsum("ijk,ijk->ij", diff, diff)
+    dx = positions[:, 0] - positions[:, 0:1]  # one (N, N) array per coordinate, see fields.repulsion_dense
+    dy = positions[:, 1] - positions[:, 1:2]
+    d2 = dx * dx + dy * dy
     np.fill_diagonal(d2, np.inf)
     return d2
 
