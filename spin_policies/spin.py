@@ -7,8 +7,11 @@ geometric-median reconciliation, (8) coverage post-modulation, (9) the action ma
 
 ``coupling="product"`` is the released prototype: its clique state is a product state,
 so stages 6–7 return every agent's own ``|a⟩⟨a|`` and change nothing (tested to 1e-12).
-``coupling="interference"`` builds a genuinely entangled χ = 2 clique state
-``⊗ψ_k + β·⊗φ_k`` with mode-dependent phases, whose marginals couple the members.
+With ``contraction="auto"`` (the default) SPIN therefore takes that closed form and skips
+the clique enumeration, the MPS and the reconciliation; ``contraction="full"`` runs them,
+to time the pipeline as the paper designs it. ``coupling="interference"`` builds a
+genuinely entangled χ = 2 clique state ``⊗ψ_k + β·⊗φ_k`` with mode-dependent phases, whose
+marginals couple the members; it is always contracted.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from spin_policies.targets import assign_goals
 from spin_policies.topology import Topology, build_topology
 
 Coupling = Literal["product", "interference"]
+Contraction = Literal["auto", "full"]
 CArray = NDArray[np.complex128]
 
 #: Unit vectors of the cardinal behaviours ``[N, S, E, W]``.
@@ -67,6 +71,13 @@ class SpinConfig:
 
     Attributes:
         coupling: ``"product"`` (the prototype, a no-op tensor layer) or ``"interference"``.
+        contraction: How stages 6–7 reach the clique densities. ``"auto"`` takes the exact
+            closed form where the clique state has one: a product state's one-site densities
+            are the members' own ``|a⟩⟨a|``, every clique of an agent agrees and the
+            reconciliation returns that density, so the amplitudes pass through unchanged
+            (equal to ``"full"`` to 1e-12, tested); the interference state is contracted.
+            ``"full"`` builds and contracts every clique's MPS and reconciles, the paper's
+            pipeline as designed (to measure its cost).
         mapper: ``"paper"`` (the prototype's weak weights) or ``"trained"`` (see docs/mapper.md).
         gamma: Cap ``γ`` on the likelihood ratio ``√(ν/μ)``.
         dt: Reweighting step ``Δt``.
@@ -83,6 +94,7 @@ class SpinConfig:
     """
 
     coupling: Coupling = "product"
+    contraction: Contraction = "auto"
     mapper: Literal["paper", "trained"] = "paper"
     gamma: float = 5.0
     dt: float = 0.15
@@ -98,6 +110,8 @@ class SpinConfig:
     def __post_init__(self) -> None:
         if self.coupling not in ("product", "interference"):
             raise ValueError(f"coupling={self.coupling!r} is invalid: expected 'product' or 'interference'")
+        if self.contraction not in ("auto", "full"):
+            raise ValueError(f"contraction={self.contraction!r} is invalid: expected 'auto' or 'full'")
         if self.mapper not in ("paper", "trained"):
             raise ValueError(f"mapper={self.mapper!r} is invalid: expected 'paper' or 'trained'")
         for name in ("gamma", "dt", "repulsion_length", "clique_radius"):
@@ -130,15 +144,28 @@ def reweight(amplitudes: CArray, nu: FloatArray, gamma: float, dt: float) -> CAr
     Returns:
         ``(N, 5)`` unit-norm amplitudes (uniform where the norm fell below 1e−8).
     """
-    mu = np.abs(amplitudes) ** 2
+    mu = (amplitudes * amplitudes.conj()).real
     ratio = np.minimum(np.sqrt(nu / np.maximum(mu, 1e-8)), gamma)
     a = amplitudes * np.exp((ratio - 1.0) * dt)
-    norm = np.linalg.norm(a, axis=1, keepdims=True)
+    norm = np.sqrt((a * a.conj()).real.sum(axis=1, keepdims=True))  # (N, 1)
     dead = norm[:, 0] < 1e-8
-    a = a / np.where(norm < 1e-8, 1.0, norm)
     if dead.any():
+        a = a / np.where(norm < 1e-8, 1.0, norm)
         a[dead] = 1.0 / np.sqrt(5.0)
+    else:
+        a /= norm
     return a
+
+
+def density_coherence(rho: CArray) -> FloatArray:
+    """Off-diagonal weight ``Σ_{s≠t} |ρ_st|`` of densities ``(N, d, d)`` → ``(N,)``."""
+    return np.abs(rho).sum(axis=(1, 2)) - np.abs(np.diagonal(rho, axis1=1, axis2=2)).sum(axis=1)
+
+
+def product_coherence(amplitudes: CArray) -> FloatArray:
+    """:func:`density_coherence` of ``|a⟩⟨a|`` without forming it: ``(Σ|a_s|)² − Σ|a_s|²`` ``(N,)``."""
+    r = np.abs(amplitudes)
+    return r.sum(axis=1) ** 2 - (r * r).sum(axis=1)
 
 
 class SpinPolicy(BasePolicy):
@@ -158,13 +185,17 @@ class SpinPolicy(BasePolicy):
         # What the targets are selects the goal rule, the phases and the coverage stages.
         self._kind = self.task.target_kind
         self._amplitudes = uniform_amplitudes(context.n_agents)
+        # The product state's closed form needs no cliques (see SpinConfig.contraction).
+        self._closed_form = self.config.coupling == "product" and self.config.contraction == "auto"
         self._topology: Topology | None = None
+        self._positions: FloatArray | None = None
 
     def reset(self, seed: int | None = None) -> None:
         """Amplitudes back to uniform (SPIN is deterministic; ``seed`` is unused)."""
         super().reset(seed)
         self._amplitudes = uniform_amplitudes(self.context.n_agents)
         self._topology = None
+        self._positions = None
 
     @property
     def amplitudes(self) -> CArray:
@@ -172,7 +203,17 @@ class SpinPolicy(BasePolicy):
         return self._amplitudes.copy()
 
     def last_topology(self) -> Topology | None:
-        """The cliques of the last step."""
+        """The interaction graph and cliques of the last step (``None`` before the first).
+
+        Built from the last step's positions on first request where the step did not need it.
+        """
+        return None if self._positions is None else self._step_topology(self._positions)
+
+    def _step_topology(self, positions: FloatArray) -> Topology:
+        """Stage 5 on this step's positions ``(N, 2)``, built once per step."""
+        if self._topology is None:
+            cfg = self.config
+            self._topology = build_topology(positions, cfg.clique_radius * self.context.scale, cfg.clique_k)
         return self._topology
 
     # ---------------------------------------------------------------- stage 1
@@ -247,58 +288,101 @@ class SpinPolicy(BasePolicy):
 
     # ---------------------------------------------------------------- the step
     def _act(self, view: JointView) -> tuple[FloatArray, FloatArray]:
-        cfg, ctx = self.config, self.context
+        cfg = self.config
         coverage = self._kind == "anchor"
         s = self.signal(view)
+        s_norm = np.hypot(s[:, 0], s[:, 1])  # (N,), shared by stages 3 and 9
+        s_dir = direction_weights(s) if coverage else None  # (N, 4), shared by stages 3 and 8
         nu = self.mapper(s)
-        if coverage:
-            nu = self._coverage_modulation(nu, s)
+        if s_dir is not None:
+            nu = self._coverage_modulation(nu, s_dir, s_norm)
         a = reweight(self._amplitudes, nu, cfg.gamma, cfg.dt)
-        topology = build_topology(view.positions, cfg.clique_radius * ctx.scale, cfg.clique_k)
-        rho = self.clique_densities(a, topology, view.positions)
-        a = tensor.amplitudes_from_density(rho, a)
-        self._amplitudes, self._topology = a, topology
-        p = np.abs(a) ** 2
+        self._topology, self._positions = None, view.positions.copy()
+        if self._closed_form:
+            # Stages 6–7 map a product state's amplitudes to |a| e^{i arg a} = a: nothing to do.
+            coherence = product_coherence(a) if coverage else None
+        else:
+            rho = self.clique_densities(a, self._step_topology(view.positions), view.positions)
+            a = tensor.amplitudes_from_density(rho, a)
+            coherence = density_coherence(rho) if coverage else None
+        self._amplitudes = a
+        p = (a * a.conj()).real
         behaviour = p / p.sum(axis=1, keepdims=True)
-        if coverage:
-            p = self._coverage_post_modulation(p, rho, topology.degree, s)
-        return self._action(p, s), behaviour
+        if s_dir is not None and coherence is not None:
+            degree = self._step_topology(view.positions).degree
+            p = self._coverage_post_modulation(p, coherence, degree, s_dir)
+        return self._action(p, s, s_norm), behaviour
 
     @staticmethod
-    def _coverage_modulation(nu: FloatArray, s: FloatArray) -> FloatArray:
-        """Stage 3: blend the mapper's cardinals with the signal direction; bounded pin."""
+    def _coverage_modulation(nu: FloatArray, s_dir: FloatArray, s_norm: FloatArray) -> FloatArray:
+        """Stage 3: blend the mapper's cardinals with the signal direction; bounded pin.
+
+        Args:
+            nu: ``(N, 5)`` mapper output.
+            s_dir: ``(N, 4)`` ``dir(s)`` of the signal.
+            s_norm: ``(N,)`` ``‖s‖``.
+
+        Returns:
+            ``(N, 5)`` ``[(1 − pin)·(0.25·normalise(ν[:4]) + 0.75·dir(s)), pin]``.
+        """
         card = nu[:, :4] / np.maximum(nu[:, :4].sum(axis=1, keepdims=True), 1e-12)
-        cardinal = 0.25 * card + 0.75 * direction_weights(s)
-        pin = np.clip(0.07 + 0.10 * np.exp(-np.linalg.norm(s, axis=1) / 10.0), 0.07, 0.17)[:, None]
-        return np.concatenate([(1.0 - pin) * cardinal, pin], axis=1)
+        pin = np.minimum(np.maximum(0.07 + 0.10 * np.exp(s_norm / -10.0), 0.07), 0.17)
+        out = np.empty_like(nu)
+        out[:, :4] = (1.0 - pin)[:, None] * (0.25 * card + 0.75 * s_dir)
+        out[:, 4] = pin
+        return out
 
     @staticmethod
-    def _coverage_post_modulation(p: FloatArray, rho: CArray, degree: NDArray[np.intp], s: FloatArray) -> FloatArray:
+    def _coverage_post_modulation(
+        p: FloatArray, coherence: FloatArray, degree: NDArray[np.intp], s_dir: FloatArray
+    ) -> FloatArray:
         """Stage 8: coherence- and crowding-driven blend towards the signal direction.
 
         The cardinal part of ``P`` is normalised, blended with ``dir(s)``, and re-joined
         with the damped pin as ``[(1 − pin)·cardinal, pin]`` (the form that reproduces
         the prototype's recorded actions).
-        """
-        off = np.abs(rho).sum(axis=(1, 2)) - np.abs(np.diagonal(rho, axis1=1, axis2=2)).sum(axis=1)
-        coh = off / 20.0
-        crowd = 1.0 - np.exp(-degree / 2.0)
-        blend = np.clip(0.24 + 0.34 * coh + 0.22 * crowd, 0.24, 0.82)[:, None]
-        card = p[:, :4] / np.maximum(p[:, :4].sum(axis=1, keepdims=True), 1e-12)
-        cardinal = (1.0 - blend) * card + blend * direction_weights(s)
-        pin = p[:, 4] * (1.0 - np.clip(0.08 + 0.24 * coh + 0.22 * crowd, 0.0, 0.65))
-        return np.concatenate([(1.0 - pin[:, None]) * cardinal, pin[:, None]], axis=1)
 
-    def _action(self, p: FloatArray, s: FloatArray) -> FloatArray:
-        """Stage 9: ``P`` and the signal direction → env action ``[hold, left, right, down, up]``."""
+        Args:
+            p: ``(N, 5)`` ``|a|²``.
+            coherence: ``(N,)`` ``Σ_{s≠t} |ρ_st|`` of each agent's reconciled density.
+            degree: ``(N,)`` degrees in the interaction graph.
+            s_dir: ``(N, 4)`` ``dir(s)`` of the signal.
+
+        Returns:
+            ``(N, 5)`` the modulated behaviour weights.
+        """
+        coh = coherence / 20.0
+        crowd = 1.0 - np.exp(degree / -2.0)
+        blend = np.minimum(np.maximum(0.24 + 0.34 * coh + 0.22 * crowd, 0.24), 0.82)[:, None]
+        card = p[:, :4] / np.maximum(p[:, :4].sum(axis=1, keepdims=True), 1e-12)
+        pin = p[:, 4] * (1.0 - np.minimum(np.maximum(0.08 + 0.24 * coh + 0.22 * crowd, 0.0), 0.65))
+        out = np.empty_like(p)
+        out[:, :4] = (1.0 - pin)[:, None] * ((1.0 - blend) * card + blend * s_dir)
+        out[:, 4] = pin
+        return out
+
+    def _action(self, p: FloatArray, s: FloatArray, s_norm: FloatArray) -> FloatArray:
+        """Stage 9: ``P`` and the signal direction → env action ``[hold, left, right, down, up]``.
+
+        Args:
+            p: ``(N, 5)`` behaviour weights over ``[N, S, E, W, pin]``.
+            s: ``(N, 2)`` signal.
+            s_norm: ``(N,)`` ``‖s‖``.
+
+        Returns:
+            ``(N, 5)`` actions in ``[0, 1]``.
+        """
         p = np.maximum(p, 1e-6)
-        p = p / p.sum(axis=1, keepdims=True)
-        norm = np.linalg.norm(s, axis=1)
-        d = np.where(norm[:, None] > 1e-8, s / np.where(norm > 1e-8, norm, 1.0)[:, None], 0.0)
+        p /= p.sum(axis=1, keepdims=True)
+        # s / inf = 0: a signal shorter than 1e-8 has no direction.
+        d = s / np.where(s_norm > 1e-8, s_norm, np.inf)[:, None]
         mix = self.gains.mix
-        mx = mix * (p[:, 2] - p[:, 3]) + (1.0 - mix) * d[:, 0]
-        my = mix * (p[:, 0] - p[:, 1]) + (1.0 - mix) * d[:, 1]
-        conf = np.clip(0.25 + 0.55 * p[:, :4].max(axis=1) + 0.20 * np.minimum(norm / 40.0, 1.0), 0.2, 0.95)
-        mx, my = np.tanh(mx) * conf, np.tanh(my) * conf
-        action = np.stack([p[:, 4], np.maximum(-mx, 0), np.maximum(mx, 0), np.maximum(-my, 0), np.maximum(my, 0)], 1)
-        return np.clip(action, 0.0, 1.0)
+        # Columns [E − W, N − S] of P against [d_x, d_y].
+        move = mix * (p[:, 2::-2] - p[:, 3::-2]) + (1.0 - mix) * d
+        conf = 0.25 + 0.55 * p[:, :4].max(axis=1) + 0.20 * np.minimum(s_norm / 40.0, 1.0)
+        move = np.tanh(move) * np.minimum(np.maximum(conf, 0.2), 0.95)[:, None]
+        action = np.empty_like(p)
+        action[:, 0] = p[:, 4]
+        action[:, 1::2] = np.maximum(-move, 0.0)  # left, down
+        action[:, 2::2] = np.maximum(move, 0.0)  # right, up
+        return action
