@@ -349,27 +349,8 @@ def exclusion_vectorized(pos, vel, gap, factor, side, wall_bounce, sweeps):  # p
 
 # --------------------------------------------------------------- observations
 @_inline
-def _insert(d2, j, best_d2, best_j, count, k):  # pragma: no cover - compiled
-    """Insert peer ``j`` at squared distance ``d2`` into the sorted top-``k`` lists; returns the new count."""
-    if count < k:
-        q = count
-        count += 1
-    elif d2 < best_d2[k - 1] or (d2 == best_d2[k - 1] and j < best_j[k - 1]):
-        q = k - 1
-    else:
-        return count
-    while q > 0 and (d2 < best_d2[q - 1] or (d2 == best_d2[q - 1] and j < best_j[q - 1])):
-        best_d2[q] = best_d2[q - 1]
-        best_j[q] = best_j[q - 1]
-        q -= 1
-    best_d2[q] = d2
-    best_j[q] = j
-    return count
-
-
-@_inline
-def _select_dense(p, i, r2, k, best_d2, best_j):  # pragma: no cover - compiled
-    """Top-``k`` peers of agent ``i`` among all agents of one copy ``p`` ``(N, 2)``; returns the count."""
+def _gather_dense(p, i, r2, d2s, js):  # pragma: no cover - compiled
+    """Peers of agent ``i`` within ``√r2`` among all agents of one copy ``p`` ``(N, 2)``, in index order; returns the count."""
     count = 0
     xi, yi = p[i, 0], p[i, 1]
     for j in range(p.shape[0]):
@@ -377,13 +358,15 @@ def _select_dense(p, i, r2, k, best_d2, best_j):  # pragma: no cover - compiled
         dy = p[j, 1] - yi
         d2 = dx * dx + dy * dy
         if d2 <= r2 and j != i:
-            count = _insert(d2, j, best_d2, best_j, count, k)
+            d2s[count] = d2
+            js[count] = j
+            count += 1
     return count
 
 
 @_inline
-def _select_grid(p, i, r2, k, best_d2, best_j, cx, cy, start, members, width):  # pragma: no cover - compiled
-    """Top-``k`` peers of agent ``i`` among the agents of the 3 × 3 cells around its own; returns the count."""
+def _gather_grid(p, i, r2, d2s, js, cx, cy, start, members, width):  # pragma: no cover - compiled
+    """Peers of agent ``i`` within ``√r2`` among the 3 × 3 cells around its own (any order); returns the count."""
     count = 0
     xi, yi = p[i, 0], p[i, 1]
     for gx in range(max(cx[i] - 1, 0), min(cx[i] + 2, width)):
@@ -395,8 +378,37 @@ def _select_grid(p, i, r2, k, best_d2, best_j, cx, cy, start, members, width):  
                 dy = p[j, 1] - yi
                 d2 = dx * dx + dy * dy
                 if d2 <= r2 and j != i:
-                    count = _insert(d2, j, best_d2, best_j, count, k)
+                    d2s[count] = d2
+                    js[count] = j
+                    count += 1
     return count
+
+
+@_inline
+def _rank(d2s, js, count, a):  # pragma: no cover - compiled
+    """Rank of candidate ``a`` by ``(d², index)`` among ``count`` candidates: branch-free, cheaper than sorting a handful."""
+    da, ja = d2s[a], js[a]
+    rank = 0
+    for b in range(count):
+        rank += (d2s[b] < da) | ((d2s[b] == da) & (js[b] < ja))
+    return rank
+
+
+@_inline
+def _gather(p, i, r2, d2s, js, cx, cy, start, members, width):  # pragma: no cover - compiled
+    """Peers of agent ``i`` within ``√r2``: every agent for a small copy (``width == 0``), else the grid's 3 × 3 cells."""
+    if width == 0:
+        return _gather_dense(p, i, r2, d2s, js)
+    return _gather_grid(p, i, r2, d2s, js, cx, cy, start, members, width)
+
+
+@_jit
+def _grid_or_none(p, radius, side):  # pragma: no cover - compiled
+    """The cell grid of a large copy, or an empty one (``width == 0``) when every pair is scanned."""
+    if p.shape[0] <= DENSE_MAX:
+        empty = np.empty(0, np.int64)
+        return empty, empty, empty, empty, 0
+    return _build_grid(p, radius, side)
 
 
 @_jit
@@ -410,51 +422,22 @@ def nearest_peers(pos, radius, k, side, index, mask):  # pragma: no cover - comp
     """
     n = pos.shape[1]
     r2 = radius * radius
-    best_d2 = np.empty(max(k, 1))
-    best_j = np.empty(max(k, 1), np.int64)
+    d2s = np.empty(n)
+    js = np.empty(n, np.int64)
     index[:] = 0
     mask[:] = False
     if k == 0 or n < 2:
         return
     for e in range(pos.shape[0]):
         p = pos[e]
-        if n <= DENSE_MAX:
-            for i in range(n):
-                count = _select_dense(p, i, r2, k, best_d2, best_j)
-                for q in range(count):
-                    index[e, i, q] = best_j[q]
-                    mask[e, i, q] = True
-        else:
-            cx, cy, start, members, width = _build_grid(p, radius, side)
-            for i in range(n):
-                count = _select_grid(p, i, r2, k, best_d2, best_j, cx, cy, start, members, width)
-                for q in range(count):
-                    index[e, i, q] = best_j[q]
-                    mask[e, i, q] = True
-
-
-@_inline
-def _write_agent(pos, vel, tgt, e, i, count, best_j, k, obs):  # pragma: no cover - compiled
-    m = tgt.shape[1]
-    t_end = 4 + 2 * m
-    x, y = pos[e, i, 0], pos[e, i, 1]
-    obs[e, i, 0] = x
-    obs[e, i, 1] = y
-    obs[e, i, 2] = vel[e, i, 0]
-    obs[e, i, 3] = vel[e, i, 1]
-    for q in range(m):
-        obs[e, i, 4 + 2 * q] = tgt[e, q, 0] - x
-        obs[e, i, 5 + 2 * q] = tgt[e, q, 1] - y
-    for q in range(k):
-        if q < count:
-            j = best_j[q]
-            obs[e, i, t_end + 2 * q] = pos[e, j, 0] - x
-            obs[e, i, t_end + 2 * q + 1] = pos[e, j, 1] - y
-            obs[e, i, t_end + 2 * k + q] = 1.0
-        else:
-            obs[e, i, t_end + 2 * q] = 0.0
-            obs[e, i, t_end + 2 * q + 1] = 0.0
-            obs[e, i, t_end + 2 * k + q] = 0.0
+        cx, cy, start, members, width = _grid_or_none(p, radius, side)
+        for i in range(n):
+            count = _gather(p, i, r2, d2s, js, cx, cy, start, members, width)
+            for a in range(count):
+                rank = _rank(d2s, js, count, a)
+                if rank < k:
+                    index[e, i, rank] = js[a]
+                    mask[e, i, rank] = True
 
 
 @_jit
@@ -465,24 +448,35 @@ def observe(pos, vel, tgt, radius, k, side, obs):  # pragma: no cover - compiled
     (2M), relative positions of the ``k`` nearest peers within ``radius`` (inclusive;
     nearest first, ties by index; zero in empty slots) (2k), peer mask (k).
     """
-    n = pos.shape[1]
+    n, m = pos.shape[1], tgt.shape[1]
+    t_end = 4 + 2 * m
     r2 = radius * radius
-    best_d2 = np.empty(max(k, 1))
-    best_j = np.empty(max(k, 1), np.int64)
+    d2s = np.empty(n)
+    js = np.empty(n, np.int64)
     for e in range(pos.shape[0]):
         p = pos[e]
-        if k == 0 or n < 2:
-            for i in range(n):
-                _write_agent(pos, vel, tgt, e, i, 0, best_j, k, obs)
-        elif n <= DENSE_MAX:
-            for i in range(n):
-                count = _select_dense(p, i, r2, k, best_d2, best_j)
-                _write_agent(pos, vel, tgt, e, i, count, best_j, k, obs)
-        else:
-            cx, cy, start, members, width = _build_grid(p, radius, side)
-            for i in range(n):
-                count = _select_grid(p, i, r2, k, best_d2, best_j, cx, cy, start, members, width)
-                _write_agent(pos, vel, tgt, e, i, count, best_j, k, obs)
+        cx, cy, start, members, width = _grid_or_none(p, radius, side)
+        for i in range(n):
+            x, y = p[i, 0], p[i, 1]
+            obs[e, i, 0] = x
+            obs[e, i, 1] = y
+            obs[e, i, 2] = vel[e, i, 0]
+            obs[e, i, 3] = vel[e, i, 1]
+            for q in range(m):
+                obs[e, i, 4 + 2 * q] = tgt[e, q, 0] - x
+                obs[e, i, 5 + 2 * q] = tgt[e, q, 1] - y
+            for q in range(t_end, t_end + 3 * k):
+                obs[e, i, q] = 0.0
+            if k == 0:
+                continue
+            count = _gather(p, i, r2, d2s, js, cx, cy, start, members, width)
+            for a in range(count):
+                rank = _rank(d2s, js, count, a)
+                if rank < k:
+                    j = js[a]
+                    obs[e, i, t_end + 2 * rank] = p[j, 0] - x
+                    obs[e, i, t_end + 2 * rank + 1] = p[j, 1] - y
+                    obs[e, i, t_end + 2 * k + rank] = 1.0
 
 
 # ------------------------------------------------------------------ lattices

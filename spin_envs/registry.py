@@ -93,6 +93,22 @@ def register(env_id: str, scenario: Scenario | type[Scenario], *, summary: str |
     register_all()
 
 
+def deregister(env_id: str) -> None:
+    """Remove a registered id from :func:`make`, PettingZoo and Gymnasium (for tests and notebooks).
+
+    Raises:
+        ValueError: if ``env_id`` is not registered.
+    """
+    if env_id not in REGISTRY:
+        raise ValueError(f"env_id={env_id!r} is not registered")
+    name = REGISTRY.pop(env_id).env_cls.scenario.name
+    SCENARIO_IDS.pop(name, None)
+    gymnasium.registry.pop(env_id, None)
+    pz_registry = getattr(pettingzoo, "parallel_registry", None)
+    if pz_registry is not None and env_id in pz_registry:
+        del pz_registry[env_id]
+
+
 def get_scenario(env_id: str) -> Scenario:
     """The scenario object of a registered id or short scenario name (``"tracking"``)."""
     return REGISTRY[resolve_id(env_id)].env_cls.scenario

@@ -18,13 +18,17 @@ USER_FILE = Path(__file__).with_name("user_scenario.py")
 
 
 @pytest.fixture(scope="module")
-def ring_id() -> str:
+def ring_id():
     spec = importlib.util.spec_from_file_location("user_scenario_under_test", USER_FILE)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module
     spec.loader.exec_module(module)
-    return "user/Ring-v0"
+    yield "user/Ring-v0"
+    # Other tests iterate over the registered scenarios: leave only the built-in ones.
+    spin_envs.deregister("user/Ring-v0")
+    del sys.modules[spec.name]
+    assert "ring" not in spin_envs.scenario_names()
 
 
 def test_registered_everywhere(ring_id: str) -> None:
