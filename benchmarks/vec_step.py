@@ -137,6 +137,37 @@ def time_jaxmarl(python: str, n: int, sizes: list[int], steps: int, repeats: int
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+def plot(rows: list[dict[str, Any]], path: str) -> None:
+    """Team-steps/s against ``E`` at ``N = 10`` on log–log axes, one line per implementation."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [r for r in rows if r["N"] == 10]
+    e = [r["E"] for r in rows]
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    series = {
+        "spin-bench, sequential exclusion": [r["sequential"][0] for r in rows],
+        "spin-bench, vectorized exclusion": [r["vectorized"][0] for r in rows],
+    }
+    if all(r["vmas"] for r in rows):
+        series["VMAS 1.5 simple_spread"] = [r["vmas"][0] for r in rows]
+    if all(r["jaxmarl"] for r in rows):
+        series["JaxMARL simple_spread, jitted step"] = [r["jaxmarl"]["step"] for r in rows]
+        series["JaxMARL simple_spread, lax.scan"] = [r["jaxmarl"]["scan"] for r in rows]
+    for label, ys in series.items():
+        ax.plot(e, ys, marker="o", ls="--" if "spin" not in label else "-", label=label)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("copies E (N = 10 agents each)")
+    ax.set_ylabel("team-steps / s (wall, one thread)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[1, 16, 256, 1024, 4096], help="copies E at N = 10")
@@ -145,6 +176,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--no-vmas", action="store_true", help="skip VMAS")
     parser.add_argument("--jaxmarl-python", default=None, help="python of an environment with jaxmarl and jax")
     parser.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    parser.add_argument("--figure", default=None, help="also plot team-steps/s against E to this PNG file")
     args = parser.parse_args(argv)
     if os.environ.get("OMP_NUM_THREADS") != "1":
         print("note: set OMP_NUM_THREADS=1 for one-thread figures", file=sys.stderr)
@@ -175,6 +207,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"rows": rows, "jax": jax and jax["jax"]}, fh, indent=1)
+    if args.figure:
+        plot(rows, args.figure)
 
 
 if __name__ == "__main__":

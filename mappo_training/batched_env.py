@@ -80,7 +80,7 @@ class BatchedSwarmEnv(EnvBase):
     """``E`` independent copies of a spin_envs scenario as one batched TorchRL env.
 
     Args:
-        scenario: Env id or short scenario name (``"tracking"``, ``"coverage"``, ``"multi_goal"``).
+        scenario: A registered env id or short scenario name (``spin_envs.scenario_names()``).
         n_envs: Number of copies ``E`` (the batch size).
         seed: Base of the per-episode seeds (``None``: unseeded generators).
         agent_credit: Give each agent its own share of the team reward (see the module doc).

@@ -1,7 +1,7 @@
 """spin_envs: PettingZoo parallel swarm scenarios (Tracking, Coverage, MultiGoal) on one batched world.
 
-Importing the package registers ``spin/Tracking-v0``, ``spin/Coverage-v0`` and
-``spin/MultiGoal-v0`` with PettingZoo (``pettingzoo.make("parallel", id)``), with Gymnasium
+Importing the package registers the built-in scenarios (``spin_envs.pprint_registry()``
+lists them) with PettingZoo (``pettingzoo.make("parallel", id)``), with Gymnasium
 as centralised single-agent views (``gymnasium.make(id)``) and as batched vector envs
 (``gymnasium.make_vec(id, num_envs=E, vectorization_mode="vector_entry_point")``);
 ``spin_envs.register`` adds a scenario of your own.

@@ -131,7 +131,7 @@ class SwarmEnv(ParallelEnv):
 
     @property
     def scenario_name(self) -> str:
-        """The scenario's short name (``"tracking"`` …)."""
+        """The scenario's short name (``scenario.name``)."""
         return self.scenario.name
 
     def task_metric(self) -> float:
