@@ -29,7 +29,7 @@ def _parse_set(items: list[str]) -> dict[str, Any]:
     for item in items:
         key, sep, raw = item.partition("=")
         if not sep or key not in names:
-            raise SystemExit(f"--set {item!r} is invalid: expected FIELD=VALUE with FIELD one of {sorted(names)}")
+            raise ValueError(f"--set {item!r} is invalid: expected FIELD=VALUE with FIELD one of {sorted(names)}")
         try:
             out[key] = ast.literal_eval(raw)
         except (ValueError, SyntaxError):
@@ -50,15 +50,39 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--frames",
         type=int,
-        default=TrainConfig.total_frames,
-        help="total team frames (default %(default)s); on --resume, the new total",
+        default=None,
+        help=f"total team frames (default {TrainConfig.total_frames}); on --resume, the new total (default: the "
+        "run's own), never below what is done",
     )
-    parser.add_argument("--seed", type=int, default=0, help="run seed (training episodes use (seed+1)*10^6 + j)")
-    parser.add_argument("--out", required=True, type=Path, help="folder for checkpoint.pt and the logs")
-    parser.add_argument("--n-agents", type=int, default=TrainConfig.n_agents, help="number of agents N")
-    parser.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
     parser.add_argument(
-        "--set", action="append", default=[], metavar="FIELD=VALUE", help="override any TrainConfig field (repeatable)"
+        "--seed",
+        type=int,
+        default=None,
+        help="run seed (default 0; training episodes use (seed+1)*10^6 + j); --resume refuses another one",
+    )
+    parser.add_argument(
+        "--out",
+        required=True,
+        type=Path,
+        help="folder for checkpoint.pt and the logs: new or empty, unless --resume continues the run in it",
+    )
+    parser.add_argument(
+        "--n-agents",
+        type=int,
+        default=None,
+        help=f"number of agents N (default {TrainConfig.n_agents}); --resume refuses another one",
+    )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in OUT from OUT/checkpoint.pt; only --frames may differ from the run's config",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override any TrainConfig field (repeatable); with --resume, only values equal to the run's",
     )
     parser.add_argument(
         "--export", type=Path, default=None, help="at the end, write the small actor-only policy checkpoint here"
@@ -67,41 +91,66 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _report(summary: dict[str, Any]) -> str:
+    ev = summary.get("eval") or {}
+    fields = ("final_mean", "final_std", "initial_mean", "lloyd_final_mean", "lloyd_initial_mean")
+    return json.dumps(
+        {k: summary[k] for k in ("scenario", "iteration", "frames", "wall_s")} | {k: ev.get(k) for k in fields}
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    """Entry point of ``spin-mappo-train``.
+
+    Returns:
+        0 when the run trained (or was already complete); 1 when a checkpoint cannot be read or
+        written; 2 for bad arguments, a config error, a non-empty ``--out`` without ``--resume``,
+        or a ``--resume`` that would change the run.
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
     try:
-        config = TrainConfig(
-            scenario=args.scenario,
-            total_frames=args.frames,
-            seed=args.seed,
-            n_agents=args.n_agents,
-            **_parse_set(args.set),
-        )
+        overrides = _parse_set(args.set)
+    except ValueError as err:
+        parser.error(str(err))  # exits with status 2
+    given = {"total_frames": args.frames, "seed": args.seed, "n_agents": args.n_agents}
+    given = {k: v for k, v in given.items() if v is not None} | overrides
+    fields: dict[str, Any] = {"scenario": args.scenario}
+    if args.resume:  # the run's own config, with what was given on top; train() refuses any change
+        from mappo_training.checkpoint import CheckpointError, load_checkpoint
+
+        try:
+            fields = {**load_checkpoint(args.out / "checkpoint.pt")["config"], **fields}
+        except CheckpointError as err:
+            print(f"spin-mappo-train: {err}", file=sys.stderr)
+            return 1
+    try:
+        config = TrainConfig.from_dict({**fields, **given})
     except (TypeError, ValueError) as err:
         print(f"spin-mappo-train: {err}", file=sys.stderr)
         return 2
-    # torch is imported only now, so that --help and config errors are instant.
+    # torch is imported only now for a new run, so that --help and config errors are instant.
     from mappo_training.checkpoint import CheckpointError, load_checkpoint, policy_payload, save_checkpoint
-    from mappo_training.trainer import train
+    from mappo_training.trainer import RunFolderError, train
 
     try:
         summary = train(config, args.out, resume=args.resume, progress=not args.no_progress)
+        if args.resume and summary["start_iteration"] == summary["iteration"]:
+            print(
+                f"spin-mappo-train: {args.out} has already done its {summary['frames']} frames: nothing to train "
+                "(pass a larger --frames to extend it)",
+                file=sys.stderr,
+            )
         if args.export is not None:
             payload = load_checkpoint(args.out / "checkpoint.pt")
             save_checkpoint(policy_payload(payload), args.export)
-    except CheckpointError as err:
+    except RunFolderError as err:
+        print(f"spin-mappo-train: {err}", file=sys.stderr)
+        return 2
+    except (CheckpointError, OSError) as err:
         print(f"spin-mappo-train: {err}", file=sys.stderr)
         return 1
-    ev = summary.get("eval") or {}
-    print(
-        json.dumps(
-            {k: summary[k] for k in ("scenario", "iteration", "frames", "wall_s")}
-            | {
-                k: ev.get(k)
-                for k in ("final_mean", "final_std", "initial_mean", "lloyd_final_mean", "lloyd_initial_mean")
-            }
-        )
-    )
+    print(_report(summary))
     return 0
 
 

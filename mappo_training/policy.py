@@ -4,7 +4,7 @@ The policy runs the shared actor on the stacked joint observation and returns it
 deterministic (mean) action ``(tanh(loc) + 1) / 2``, or a sample with
 ``deterministic=False``. It exposes no behaviour distribution over ``[N, S, E, W, pin]``
 (:meth:`behaviour_distribution` returns ``None``), so the evaluator scores its policy
-entropy on the action normalised to sum 1 (SPEC §4).
+entropy on the action normalised to sum 1 (the rule for policies without one, docs/leaderboard.md).
 
 Shipped checkpoints (``mappo_training/checkpoints/{scenario}.pt``) were trained at
 ``N = 10``; see ``docs/mappo.md`` for the commands that produced them.
@@ -21,7 +21,13 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from mappo_training.checkpoint import CheckpointError, check_compatible, load_checkpoint
+from mappo_training.checkpoint import (
+    CheckpointError,
+    check_compatible,
+    load_checkpoint,
+    load_module_state,
+    validate_payload,
+)
 from mappo_training.config import TrainConfig
 from mappo_training.networks import actor_net, deterministic_action
 from spin_policies.base import PolicyContext, stack_observations, to_action_dict
@@ -65,7 +71,8 @@ class MappoPolicy:
         source: Where the payload came from (for error messages).
 
     Raises:
-        CheckpointError: if the checkpoint is for another scenario, ``N`` or observation size.
+        CheckpointError: if the checkpoint is invalid (see :func:`~mappo_training.checkpoint.validate_payload`),
+            its weights do not fit its config, or it is for another scenario, ``N`` or observation size.
     """
 
     def __init__(
@@ -77,6 +84,7 @@ class MappoPolicy:
     ) -> None:
         torch.set_num_threads(1)
         self.config = config if config is not None else MappoPolicyConfig()
+        validate_payload(payload, source)
         info = dict(payload["env_info"])
         if context is None:
             context = PolicyContext(
@@ -109,7 +117,7 @@ class MappoPolicy:
             n_agents=context.n_agents,
             features=train_cfg.actor_features,
         )
-        self.net.load_state_dict(payload["actor"])
+        load_module_state(self.net, payload["actor"], source, "actor")
         self.net.eval()
         self.trained_iteration = payload.get("iteration")
         self.trained_frames = payload.get("frames")
