@@ -126,19 +126,17 @@ class SwarmVectorEnv(VectorEnv):
         obs, reward, truncated = self.world.step(actions, reset=pending)
         truncated = truncated.copy()
         infos: dict[str, Any] = {}
+        out = obs  # a fresh array from the world at every step
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             self._autoreset = truncated.copy()
-            out = obs.copy()
         else:
-            out = obs.copy()
             done = np.flatnonzero(truncated)
             if len(done):
                 final = np.full(self.num_envs, None, dtype=object)
                 for e in done.tolist():
                     final[e] = out[e].copy()
                 infos = {"final_obs": final, "_final_obs": truncated.copy()}
-                self.world.reset(done)
-                out[done] = self.world.obs[done]
+                out = self.world.reset(done)
         return out, reward, np.zeros(self.num_envs, bool), truncated, infos
 
     # --------------------------------------------------------------- ground truth

@@ -64,7 +64,8 @@ class BatchedWorld:
         velocities: ``(E, N, 2)`` true velocities.
         targets: ``(E, M, 2)`` true targets at each copy's current step.
         t: ``(E,)`` steps since each copy's reset.
-        obs: ``(E, N, obs_dim)`` float32, the latest observations (stress applied).
+        obs: ``(E, N, obs_dim)`` float32, the latest observations (stress applied); a new
+            array after every reset and step, so earlier ones stay as they were.
         needs_reset: ``(E,)`` True for copies that were never reset or are truncated.
     """
 
@@ -229,13 +230,16 @@ class BatchedWorld:
         return targets
 
     def _observe(self, copies: NDArray[np.int64] | None) -> None:
+        # A fresh array each time: observations handed out earlier (PettingZoo dicts hold
+        # row views) must not change under the caller's feet.
         cfg = self.config
         if copies is None or len(copies) == self.num_envs:
-            core.observe(self.positions, self.velocities, self.targets, cfg, out=self.obs)
+            self.obs = core.observe(self.positions, self.velocities, self.targets, cfg)
             self._stress(self.obs, np.arange(self.num_envs))
             return
         obs = core.observe(self.positions[copies], self.velocities[copies], self.targets[copies], cfg)
         self._stress(obs, copies)
+        self.obs = self.obs.copy()
         self.obs[copies] = obs
 
     def _stress(self, obs: NDArray[np.float32], copies: NDArray[np.int64]) -> None:

@@ -178,3 +178,22 @@ def test_world_copies_are_independent_of_their_neighbours() -> None:
 def test_unknown_ids_suggest_the_closest() -> None:
     with pytest.raises(ValueError, match="Did you mean 'spin/Tracking-v0'"):
         spin_envs.make("spin/Traking-v0")
+
+
+def test_observations_handed_out_never_change_afterwards() -> None:
+    env = spin_envs.make("tracking")
+    obs, _ = env.reset(seed=0)
+    kept = {a: o.copy() for a, o in obs.items()}
+    arrays = env.unwrapped.step_arrays(np.full((10, 5), 0.5))[0]
+    kept_arrays = arrays.copy()
+    env.step({a: np.full(5, 0.9, np.float32) for a in env.agents})
+    for a in obs:
+        np.testing.assert_array_equal(obs[a], kept[a])
+    np.testing.assert_array_equal(arrays, kept_arrays)
+    vec = spin_envs.make_vec("tracking", num_envs=2, max_cycles=2)
+    first, _ = vec.reset(seed=0)
+    seen = vec.step(np.full((2, 10, 5), 0.5))[0]
+    snapshot = seen.copy()
+    vec.step(np.full((2, 10, 5), 0.7))
+    vec.step(np.full((2, 10, 5), 0.7))  # autoreset of both copies
+    np.testing.assert_array_equal(seen, snapshot)
