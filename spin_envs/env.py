@@ -42,7 +42,12 @@ class SwarmEnv(ParallelEnv):
         **overrides: Config fields to replace (``n_agents=25``, ``reward_mode="zero"``…).
     """
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 15, "name": "swarm_v0", "is_parallelizable": True}
+    metadata: dict[str, Any] = {
+        "render_modes": ["rgb_array", "human"],
+        "render_fps": 15,
+        "name": "swarm_v0",
+        "is_parallelizable": True,
+    }
     scenario: Scenario
 
     def __init__(self, config: WorldConfig | None = None, render_mode: str | None = None, **overrides: Any) -> None:

@@ -17,7 +17,7 @@ copy ``e`` of a batched world is exactly the single env with the matching seed.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar, Generic, Literal, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,6 +26,8 @@ from spin_envs.config import WorldConfig
 
 FloatArray = NDArray[np.float64]
 Task = dict[str, Any]
+#: A scenario's config type: its methods take that config.
+C = TypeVar("C", bound=WorldConfig)
 
 
 @dataclass(frozen=True)
@@ -72,8 +74,8 @@ class MetricInfo:
         return float(final - initial) if self.higher_is_better else float(initial - final)
 
 
-class Scenario:
-    """Base class of every scenario.
+class Scenario(Generic[C]):
+    """Base class of every scenario, generic in its config type ``C``.
 
     Attributes:
         name: Short name used by policies, results and the CLI (``"tracking"`` …).
@@ -87,17 +89,17 @@ class Scenario:
     """
 
     name: ClassVar[str]
-    config_cls: ClassVar[type[WorldConfig]]
+    config_cls: type[C]
     metric: ClassVar[MetricInfo]
     target_kind: ClassVar[Literal["target", "goal", "anchor"]] = "target"
     column_prefix: ClassVar[str] = ""
 
     # ------------------------------------------------------------- task
-    def n_targets(self, cfg: WorldConfig) -> int:
+    def n_targets(self, cfg: C) -> int:
         """Number of target points ``M`` in observations and ``state()``."""
         raise NotImplementedError
 
-    def sample_task(self, rng: np.random.Generator, cfg: WorldConfig) -> Task:
+    def sample_task(self, rng: np.random.Generator, cfg: C) -> Task:
         """Draw one copy's task parameters from that copy's generator.
 
         Returns:
@@ -106,11 +108,11 @@ class Scenario:
         """
         raise NotImplementedError
 
-    def task_from_targets(self, targets: FloatArray, task: Task, cfg: WorldConfig) -> Task:
+    def task_from_targets(self, targets: FloatArray, task: Task, cfg: C) -> Task:
         """A task whose targets at ``t = 0`` are ``targets`` ``(M, 2)`` (``reset`` options)."""
         return {**task, "targets": np.array(targets, dtype=np.float64)}
 
-    def targets_at(self, task: Task, t: NDArray[np.int64], cfg: WorldConfig) -> FloatArray:
+    def targets_at(self, task: Task, t: NDArray[np.int64], cfg: C) -> FloatArray:
         """Target points ``(E, M, 2)`` at steps ``t`` ``(E,)``, for ``E`` stacked tasks.
 
         Args:
@@ -120,21 +122,19 @@ class Scenario:
         return task["targets"]
 
     # ----------------------------------------------------------- scoring
-    def task_metric(self, positions: FloatArray, targets: FloatArray, cfg: WorldConfig) -> FloatArray:
+    def task_metric(self, positions: FloatArray, targets: FloatArray, cfg: C) -> FloatArray:
         """The primary task metric ``(E,)`` of each copy's true state (see :attr:`metric`)."""
         raise NotImplementedError
 
-    def task_distances(self, positions: FloatArray, targets: FloatArray, cfg: WorldConfig) -> FloatArray:
+    def task_distances(self, positions: FloatArray, targets: FloatArray, cfg: C) -> FloatArray:
         """Per-agent distance ``(E, N)`` to the nearest target point (for P90/MAD-style summaries)."""
         return nearest_distances(positions, targets)
 
-    def reward(self, positions: FloatArray, targets: FloatArray, cfg: WorldConfig) -> FloatArray:
+    def reward(self, positions: FloatArray, targets: FloatArray, cfg: C) -> FloatArray:
         """Shaped team reward ``(E,)``, shared by every agent (see the scenario docstring)."""
         raise NotImplementedError
 
-    def agent_credit(
-        self, positions: FloatArray, targets: FloatArray, team_reward: FloatArray, cfg: WorldConfig
-    ) -> FloatArray:
+    def agent_credit(self, positions: FloatArray, targets: FloatArray, team_reward: FloatArray, cfg: C) -> FloatArray:
         """Each agent's share ``(E, N)`` of the team reward ``(E,)``, for per-agent credit in training.
 
         The default credits agent ``i`` with ``R + (D − d_i) / (10·s)``, ``d_i`` its distance
@@ -144,7 +144,7 @@ class Scenario:
         return team_reward[:, None] + (d.mean(axis=1, keepdims=True) - d) / (10.0 * cfg.scale)
 
     # -------------------------------------------------------- controllers
-    def lattice(self, cfg: WorldConfig, points_per_axis: int | None = None) -> FloatArray:
+    def lattice(self, cfg: C, points_per_axis: int | None = None) -> FloatArray:
         """Arena lattice ``(P², 2)`` of ``linspace(0, L, P)`` per axis, x-major.
 
         Args:
@@ -155,7 +155,7 @@ class Scenario:
         p = int(points_per_axis if points_per_axis is not None else getattr(cfg, "lloyd_lattice", 16))
         return arena_lattice(cfg.arena_size, p)
 
-    def goal_points(self, targets: FloatArray, cfg: WorldConfig) -> FloatArray:
+    def goal_points(self, targets: FloatArray, cfg: C) -> FloatArray:
         """Points a goal-seeking controller should head for; the targets by default.
 
         Args:

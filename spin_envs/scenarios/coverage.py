@@ -37,7 +37,7 @@ def spatial_entropy(positions: FloatArray, arena_size: float, bins: int = ENTROP
     return np.maximum(entropy, 0.0) / np.log(bins * bins)
 
 
-class Coverage(Scenario):
+class Coverage(Scenario[CoverageConfig]):
     """9 anchors at the centres of the 3×3 cells tiling ``[14, 86]²`` (26, 50, 74 per axis),
     in random order, each jittered by ``U[−6, 6]²``.
 

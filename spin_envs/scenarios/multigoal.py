@@ -23,7 +23,7 @@ def goal_counts(positions: FloatArray, goals: FloatArray) -> np.ndarray:
     return np.bincount(flat.ravel(), minlength=e * m).reshape(e, m)
 
 
-class MultiGoal(Scenario):
+class MultiGoal(Scenario[MultiGoalConfig]):
     """3 goals at the centres of 3 of the 4 cells of a 2×2 grid tiling ``[16, 84]²`` (33 and 67
     per axis), chosen at random and in random order, each jittered by ``U[−5, 5]²``.
 

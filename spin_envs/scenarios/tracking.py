@@ -10,7 +10,7 @@ from spin_envs.env import SwarmEnv
 from spin_envs.scenarios.base import COMMON_DOC, FloatArray, MetricInfo, Scenario, Task, nearest_distances
 
 
-class Tracking(Scenario):
+class Tracking(Scenario[TrackingConfig]):
     """One target on ``clip(c + (A_x sin(ω_x t + φ), A_y cos(ω_y t + φ/2)), 10, 90)``.
 
     The primary metric is the mean agent–target distance (lower is better). Shaped reward:
