@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import igraph
 import numpy as np
@@ -92,7 +92,7 @@ def mutual_knn_edges(positions: FloatArray, radius: float, k: int) -> IntArray:
     """
     n = len(positions)
     if n <= DENSE_MAX:
-        return np.argwhere(np.triu(_dense_mutual(positions, radius, k), 1)).astype(np.intp)
+        return _upper_edges(_dense_mutual(positions, radius, k))
     index, mask = knn_within(positions, radius, k)
     src = np.repeat(np.arange(n), index.shape[1])[mask.ravel()]
     dst = index.ravel()[mask.ravel()]
@@ -171,9 +171,25 @@ def maximal_cliques(n_agents: int, edges: IntArray) -> dict[int, IntArray]:
     return dict(sorted(out.items()))
 
 
+def _upper_edges(adjacency: NDArray[np.bool_]) -> IntArray:
+    """``(E, 2)`` index pairs ``i < j`` of a symmetric ``(N, N)`` adjacency, lexicographic."""
+    return np.argwhere(adjacency & _upper_triangle(len(adjacency))).astype(np.intp)
+
+
+@lru_cache(maxsize=8)
+def _upper_triangle(n: int) -> NDArray[np.bool_]:
+    """Read-only ``(n, n)`` mask of ``i < j``, the same every step."""
+    mask = np.triu(np.ones((n, n), dtype=bool), 1)
+    mask.setflags(write=False)
+    return mask
+
+
 def build_topology(positions: FloatArray, radius: float = 15.0, k: int = 8) -> Topology:
     """Stage 5 of SPIN on the broadcast positions ``(N, 2)``."""
     n = len(positions)
+    if n <= DENSE_MAX:
+        adjacency = _dense_mutual(positions, radius, k)
+        return Topology(degree=adjacency.sum(axis=1).astype(np.intp), edges=_upper_edges(adjacency))
     edges = mutual_knn_edges(positions, radius, k)
     degree = np.bincount(edges.ravel(), minlength=n) if len(edges) else np.zeros(n, dtype=np.intp)
     return Topology(degree=degree, edges=edges)
