@@ -97,7 +97,7 @@ class TrainConfig:
     team value for every agent."""
 
     coverage_credit: str = "difference"
-    """Coverage's per-agent credit with ``agent_credit``: ``"difference"`` (``R − R_{−i}``) or
+    """The per-agent credit of the Coverage scenario with ``agent_credit``: ``"difference"`` (``R − R_{−i}``) or
     ``"centroid"`` (``R − ‖x_i − c_i‖/(10·s)``, ``c_i`` the centroid of agent ``i``'s Voronoi cell on
     the reward lattice: the direction of Lloyd's descent of the coverage cost)."""
 
