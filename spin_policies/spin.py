@@ -16,7 +16,7 @@ marginals couple the members; it is always contracted.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Literal
@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from spin_policies import tensor
-from spin_policies.base import BasePolicy, FloatArray, JointView, direction_weights
+from spin_policies.base import BasePolicy, FloatArray, JointView, control_to_distribution, direction_weights
 from spin_policies.fields import Method, repulsion
 from spin_policies.mapper import load_mapper
 from spin_policies.targets import assign_goals
@@ -33,6 +33,8 @@ from spin_policies.topology import Topology, build_topology
 
 Coupling = Literal["product", "interference"]
 Contraction = Literal["auto", "full"]
+MapperChoice = Literal["paper", "trained", "uniform", "signal"]
+Reweighting = Literal["bounded", "direct"]
 CArray = NDArray[np.complex128]
 
 #: Unit vectors of the cardinal behaviours ``[N, S, E, W]``.
@@ -78,7 +80,9 @@ class SpinConfig:
             (equal to ``"full"`` to 1e-12, tested); the interference state is contracted.
             ``"full"`` builds and contracts every clique's MPS and reconciles, the paper's
             pipeline as designed (to measure its cost).
-        mapper: ``"paper"`` (the prototype's weak weights) or ``"trained"`` (see docs/mapper.md).
+        mapper: Stage 2. ``"paper"`` (the prototype's weak weights) or ``"trained"`` (see
+            docs/mapper.md); for ablations, ``"uniform"`` (``ν = 1/5`` everywhere: no mapper)
+            or ``"signal"`` (``ν = [(1 − 1/5)·dir(s), 1/5]``, straight from the signal).
         gamma: Cap ``γ`` on the likelihood ratio ``√(ν/μ)``.
         dt: Reweighting step ``Δt``.
         repulsion_length: Length ``15`` in ``exp(−d/15)`` of the repulsion field.
@@ -91,11 +95,24 @@ class SpinConfig:
         reconcile_tol: Weiszfeld stopping tolerance.
         gains: Per-scenario signal and mixing constants, keyed by scenario name (the paper's
             for the three built-in scenarios); a scenario without gains is an error.
+        signal_repulsion: Stage 1 keeps its repulsion term (``False``: ``s = attraction·(goal − x)``).
+        coverage_modulation: Stage 3 runs (it exists for anchor targets only, as Coverage's;
+            ``False``: the mapper's ``ν`` goes to stage 4 as it is).
+        reweighting: Stage 4. ``"bounded"``: the capped Radon–Nikodým step on persistent
+            amplitudes; ``"direct"``: the amplitudes are set straight from the target measure,
+            ``a = √ν``, with no memory of the previous step.
+        tensor_layer: Stages 5–7 run (``False``: no interaction graph, cliques, MPS or
+            reconciliation; the amplitudes pass through, and stage 8 sees the product state's
+            coherence and degree 0).
+        post_modulation: Stage 8 runs (anchor targets only; ``False``: ``P = |a|²``).
+
+    The five ablation switches default to the paper's pipeline; each changes only its own
+    stage (tested: at its default the actions are bit-identical to the full pipeline's).
     """
 
     coupling: Coupling = "product"
     contraction: Contraction = "auto"
-    mapper: Literal["paper", "trained"] = "paper"
+    mapper: MapperChoice = "paper"
     gamma: float = 5.0
     dt: float = 0.15
     repulsion_length: float = 15.0
@@ -106,14 +123,24 @@ class SpinConfig:
     reconcile_iters: int = 24
     reconcile_tol: float = 1e-6
     gains: Mapping[str, ScenarioGains] = field(default_factory=lambda: PAPER_GAINS)
+    signal_repulsion: bool = True
+    coverage_modulation: bool = True
+    reweighting: Reweighting = "bounded"
+    tensor_layer: bool = True
+    post_modulation: bool = True
 
     def __post_init__(self) -> None:
         if self.coupling not in ("product", "interference"):
             raise ValueError(f"coupling={self.coupling!r} is invalid: expected 'product' or 'interference'")
         if self.contraction not in ("auto", "full"):
             raise ValueError(f"contraction={self.contraction!r} is invalid: expected 'auto' or 'full'")
-        if self.mapper not in ("paper", "trained"):
-            raise ValueError(f"mapper={self.mapper!r} is invalid: expected 'paper' or 'trained'")
+        if self.mapper not in ("paper", "trained", "uniform", "signal"):
+            raise ValueError(f"mapper={self.mapper!r} is invalid: expected 'paper', 'trained', 'uniform' or 'signal'")
+        if self.reweighting not in ("bounded", "direct"):
+            raise ValueError(f"reweighting={self.reweighting!r} is invalid: expected 'bounded' or 'direct'")
+        for name in ("signal_repulsion", "coverage_modulation", "tensor_layer", "post_modulation"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}={getattr(self, name)!r} is invalid: expected True or False")
         for name in ("gamma", "dt", "repulsion_length", "clique_radius"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}={getattr(self, name)!r} is invalid: expected a number > 0")
@@ -125,6 +152,21 @@ class SpinConfig:
             raise ValueError(f"clique_k={self.clique_k!r} is invalid: expected an integer >= 1")
         if not 0.0 <= self.coupling_strength <= 1.0:
             raise ValueError(f"coupling_strength={self.coupling_strength!r} is invalid: expected a number in [0, 1]")
+
+
+#: The pin weight of the ablation mappers ``"uniform"`` and ``"signal"``: the uniform share.
+ABLATION_PIN = 0.2
+
+
+def ablation_mapper(name: Literal["uniform", "signal"]) -> Callable[[FloatArray], FloatArray]:
+    """Stage 2's neutral forms: signal ``(N, 2)`` → ``ν`` ``(N, 5)``.
+
+    ``"uniform"`` ignores the signal (``ν = 1/5``); ``"signal"`` reads it directly,
+    ``ν = [(1 − ABLATION_PIN)·dir(s), ABLATION_PIN]`` (the baselines' map).
+    """
+    if name == "uniform":
+        return lambda s: np.full((len(s), 5), 1.0 / 5.0)
+    return lambda s: control_to_distribution(s, ABLATION_PIN)
 
 
 def uniform_amplitudes(n: int) -> CArray:
@@ -175,7 +217,8 @@ class SpinPolicy(BasePolicy):
 
     def __init__(self, context, config: SpinConfig | None = None) -> None:
         super().__init__(context, config)
-        self.mapper = load_mapper(self.config.mapper)
+        cfg = self.config
+        self.mapper = ablation_mapper(cfg.mapper) if cfg.mapper in ("uniform", "signal") else load_mapper(cfg.mapper)
         if self.task.name not in self.config.gains:
             raise ValueError(
                 f"SPIN has no gains for scenario {self.task.name!r}: SpinConfig.gains has "
@@ -186,7 +229,7 @@ class SpinPolicy(BasePolicy):
         self._kind = self.task.target_kind
         self._amplitudes = uniform_amplitudes(context.n_agents)
         # The product state's closed form needs no cliques (see SpinConfig.contraction).
-        self._closed_form = self.config.coupling == "product" and self.config.contraction == "auto"
+        self._closed_form = (cfg.coupling == "product" and cfg.contraction == "auto") or not cfg.tensor_layer
         self._topology: Topology | None = None
         self._positions: FloatArray | None = None
 
@@ -221,8 +264,10 @@ class SpinPolicy(BasePolicy):
         """Stage 1: the task signal ``s`` ``(N, 2)``."""
         x, ctx, g = view.positions, self.context, self.gains
         points = self.goal_points(view)  # (N, M, 2): each agent's own estimates
-        rep = repulsion(x, self.config.repulsion_length, self.config.repulsion_method)
         goal = assign_goals(self._kind, x, points, g.ring_radius * ctx.scale)
+        if not self.config.signal_repulsion:
+            return g.attraction * (goal - x)
+        rep = repulsion(x, self.config.repulsion_length, self.config.repulsion_method)
         return g.attraction * (goal - x) + g.repulsion * rep
 
     # ------------------------------------------------------------- stages 6-7
@@ -294,9 +339,12 @@ class SpinPolicy(BasePolicy):
         s_norm = np.hypot(s[:, 0], s[:, 1])  # (N,), shared by stages 3 and 9
         s_dir = direction_weights(s) if coverage else None  # (N, 4), shared by stages 3 and 8
         nu = self.mapper(s)
-        if s_dir is not None:
+        if s_dir is not None and cfg.coverage_modulation:
             nu = self._coverage_modulation(nu, s_dir, s_norm)
-        a = reweight(self._amplitudes, nu, cfg.gamma, cfg.dt)
+        if cfg.reweighting == "bounded":
+            a = reweight(self._amplitudes, nu, cfg.gamma, cfg.dt)
+        else:  # the target measure's own amplitudes, renormalised
+            a = np.sqrt(nu / nu.sum(axis=1, keepdims=True)).astype(np.complex128)
         self._topology, self._positions = None, view.positions.copy()
         if self._closed_form:
             # Stages 6–7 map a product state's amplitudes to |a| e^{i arg a} = a: nothing to do.
@@ -308,8 +356,9 @@ class SpinPolicy(BasePolicy):
         self._amplitudes = a
         p = (a * a.conj()).real
         behaviour = p / p.sum(axis=1, keepdims=True)
-        if s_dir is not None and coherence is not None:
-            degree = self._step_topology(view.positions).degree
+        if s_dir is not None and coherence is not None and cfg.post_modulation:
+            # Without stages 5-7 there is no interaction graph: no agent has neighbours.
+            degree = self._step_topology(view.positions).degree if cfg.tensor_layer else np.zeros(len(p), np.intp)
             p = self._coverage_post_modulation(p, coherence, degree, s_dir)
         return self._action(p, s, s_norm), behaviour
 
