@@ -192,6 +192,28 @@ def stress_figure(records: Records, path: str | Path) -> Path:
     return _save(fig, path, bottom)
 
 
+def overlap_figure(records: Records, path: str | Path) -> Path:
+    """Body-overlap events per episode against N, per method (mean ± σ over seeds; log scale where they span decades)."""
+    scenarios, methods = _scenarios(records), _methods(records)
+    colours = _colours(methods)
+    fig, axes = plt.subplots(1, len(scenarios), figsize=(4.6 * len(scenarios), 3.8), squeeze=False)
+    for ax, scenario in zip(axes[0], scenarios, strict=True):
+        for method, g in group_records([r for r in records if r["scenario"] == scenario], label).items():
+            by_n = group_records([r for r in g if r.get("overlap_events") is not None], lambda r: r["n_agents"])
+            ns = sorted(by_n)
+            stats = [_mean_std([r["overlap_events"] for r in by_n[n]]) for n in ns]
+            means, sds = [m for m, _ in stats], [sd for _, sd in stats]
+            ax.errorbar(ns, means, yerr=sds, marker="o", capsize=3, color=colours[method], label=method)
+        ax.set_yscale("symlog", linthresh=1.0)
+        ax.set_title(scenario_label(scenario))
+        ax.set_xlabel("N agents")
+        ax.set_ylabel("overlap events per episode")
+        ax.grid(alpha=0.3)
+    bottom = _legend(fig, axes, ncol=4)
+    fig.suptitle("Collision safety: overlapping body pairs summed over the steps (arena 100 × 100)")
+    return _save(fig, path, bottom)
+
+
 def _level_curves(records: Records, scenario: str, axis: str, fixed: str) -> dict[str, tuple[list, list, list, list]]:
     """Per method: levels, final means, final stds, mean entropies, along one stress axis."""
     out = {}
