@@ -1,19 +1,89 @@
-"""Atomic file replacement, the one place where the leaderboard writes whole files.
+"""Atomic file replacement (the one place where the leaderboard writes whole files), and the
+lock that keeps two runs out of one output folder.
 
 A reader of a file written here sees either its old content or its complete new content,
 never a mixture: the new content goes to a temporary file in the same directory (so the
 rename cannot cross file systems), is flushed and fsync'ed, and then ``os.replace`` swaps it
 in, which POSIX and Windows both make atomic. The directory is fsync'ed afterwards where
 the platform allows it, so that the rename itself survives a crash.
+
+:func:`folder_lock` holds an exclusive lock on ``FOLDER/.lock`` (``flock`` on POSIX,
+``msvcrt.locking`` on Windows) for as long as a run writes into the folder; the operating
+system drops it when the process ends, however it ends, so a killed run never leaves a
+stale lock behind.
 """
 
 from __future__ import annotations
 
 import os
 import secrets
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["atomic_write_bytes", "atomic_write_text"]
+__all__ = ["FolderInUse", "atomic_write_bytes", "atomic_write_text", "folder_lock"]
+
+LOCK_NAME = ".lock"
+
+
+class FolderInUse(RuntimeError):
+    """Another process holds the lock of an output folder.
+
+    Attributes:
+        folder: the folder.
+        holder: what the lock file says about its holder (its process id), if anything.
+    """
+
+    def __init__(self, folder: Path, holder: str) -> None:
+        who = f"process {holder}" if holder else "another process"
+        super().__init__(
+            f"{folder} is in use by {who}, another run writing there; wait for it or choose another folder"
+        )
+        self.folder = folder
+        self.holder = holder
+
+
+def _try_lock(fd: int) -> bool:
+    try:
+        import fcntl
+    except ImportError:  # Windows
+        import msvcrt
+
+        try:
+            msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+        except OSError:
+            return False
+        return True
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return False
+    return True
+
+
+@contextmanager
+def folder_lock(folder: str | os.PathLike[str]) -> Iterator[Path]:
+    """Hold the exclusive lock of ``folder`` (created if needed) for the ``with`` block.
+
+    Raises:
+        FolderInUse: if another process holds it.
+        OSError: if the folder cannot be created or written.
+    """
+    target = Path(folder)
+    target.mkdir(parents=True, exist_ok=True)
+    fd = os.open(target / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        if not _try_lock(fd):
+            try:
+                holder = os.read(fd, 64).decode("ascii", "replace").strip()
+            except OSError:  # Windows refuses to read a region another process locked
+                holder = ""
+            raise FolderInUse(target, holder)
+        os.ftruncate(fd, 0)
+        _write_all(fd, f"{os.getpid()}\n".encode())
+        yield target
+    finally:
+        os.close(fd)  # releases the lock
 
 
 def _write_all(fd: int, data: bytes) -> None:
