@@ -139,7 +139,8 @@ def _label(record: Mapping[str, Any]) -> str:
 
 def _cells(records: Sequence[Mapping[str, Any]]) -> dict[tuple[str, int, str], list[float]]:
     cells: dict[tuple[str, int, str], list[float]] = {}
-    for r in records:
+    # In seed order, so that the bootstrap draws the same resamples whatever order the workers finished in.
+    for r in sorted(records, key=lambda r: int(r["seed"])):
         cells.setdefault((r["scenario"], int(r["n_agents"]), _label(r)), []).append(float(r["final"]))
     return cells
 
