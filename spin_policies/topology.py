@@ -70,17 +70,23 @@ def _dense_mutual(positions: FloatArray, radius: float, k: int) -> NDArray[np.bo
 
     Equals the edges of :func:`knn_within` kept from both ends: when no agent has more
     than ``k`` peers within ``radius`` the cap cuts nothing and the radius test alone
-    decides, so the sort is only paid for on the rows of crowded agents.
+    decides, so the cap is only applied to the rows of crowded agents.
     """
     d2 = _squared_distances(positions)
     keep = d2 <= radius * radius
+    if k < 1:
+        return np.zeros_like(keep)
     crowded = np.flatnonzero(keep.sum(axis=1) > k)
     if len(crowded):
-        # The same stable sort as knn_within, on the rows where the cap cuts something.
-        order = np.argsort(d2[crowded], axis=1, kind="stable")[:, :k]
-        capped = np.zeros((len(crowded), len(positions)), dtype=bool)
-        np.put_along_axis(capped, order, True, axis=1)
-        keep[crowded] &= capped
+        # knn_within's stable sort keeps, per row, what lies below the k-th smallest distance
+        # and, of the peers at exactly that distance, the lowest indices: a partition finds
+        # that distance in O(N) instead of sorting the row.
+        rows = d2[crowded]
+        kth = np.partition(rows, k - 1, axis=1)[:, k - 1 : k]
+        below = rows < kth
+        tied = rows == kth
+        room = k - below.sum(axis=1, keepdims=True)
+        keep[crowded] = below | (tied & (np.cumsum(tied, axis=1) <= room))
     return keep & keep.T
 
 

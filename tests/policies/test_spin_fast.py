@@ -160,12 +160,12 @@ def reference_mutual_edges(x: np.ndarray, radius: float, k: int) -> set[tuple[in
 @given(
     n=st.integers(1, 128),
     spread=st.floats(1.0, 150.0),
-    k=st.integers(1, 10),
+    k=st.integers(0, 10),
     lattice=st.booleans(),
     seed=st.integers(0, 2**32 - 1),
 )
 def test_dense_mutual_graph_matches_the_sorted_lists(n: int, spread: float, k: int, lattice: bool, seed: int) -> None:
-    """Sparse, crowded and tied layouts (integer lattices give exactly equal distances)."""
+    """Sparse, crowded and tied layouts (a lattice gives exactly equal distances at the cap)."""
     rng = np.random.default_rng(seed)
     x = rng.uniform(0.0, spread, size=(n, 2))
     if lattice:
