@@ -102,11 +102,11 @@ def mutual_knn_edges(positions: FloatArray, radius: float, k: int) -> IntArray:
     index, mask = knn_within(positions, radius, k)
     src = np.repeat(np.arange(n), index.shape[1])[mask.ravel()]
     dst = index.ravel()[mask.ravel()]
-    codes = src.astype(np.int64) * n + dst
-    reverse = dst.astype(np.int64) * n + src
-    mutual = np.isin(codes, reverse) & (src < dst)
-    order = np.argsort(codes[mutual], kind="stable")
-    return np.stack([src[mutual][order], dst[mutual][order]], axis=1)
+    # Kept from the other end: src is among dst's own k slots (an (E, k) comparison, no hashing).
+    mutual = ((index[dst] == src[:, None]) & mask[dst]).any(axis=1) & (src < dst)
+    src, dst = src[mutual], dst[mutual]
+    order = np.argsort(src.astype(np.int64) * n + dst)
+    return np.stack([src[order], dst[order]], axis=1)
 
 
 @dataclass(frozen=True)
