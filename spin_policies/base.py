@@ -193,7 +193,10 @@ def distribution_to_action(p: FloatArray) -> FloatArray:
 
 def direction_weights(u: FloatArray) -> FloatArray:
     """``dir(u) = [u_y⁺, u_y⁻, u_x⁺, u_x⁻] / Σ`` ``(N, 4)``; uniform 0.25 where the sum ≤ 1e−12."""
-    w = np.stack([np.maximum(u[:, 1], 0), np.maximum(-u[:, 1], 0), np.maximum(u[:, 0], 0), np.maximum(-u[:, 0], 0)], 1)
+    w = np.empty((len(u), 4))
+    yx = u[:, ::-1]  # columns [u_y, u_x]
+    w[:, 0::2] = np.maximum(yx, 0.0)  # u_y⁺, u_x⁺
+    w[:, 1::2] = np.maximum(-yx, 0.0)  # u_y⁻, u_x⁻
     total = w.sum(axis=1, keepdims=True)
     return np.where(total > 1e-12, w / np.where(total > 1e-12, total, 1.0), 0.25)
 
