@@ -29,6 +29,7 @@ from leaderboard import figures, tables  # noqa: E402
 from leaderboard._io import atomic_write_text  # noqa: E402
 from leaderboard.factories import validate_policy_name  # noqa: E402
 from leaderboard.parallel import SweepResult, run_sweep  # noqa: E402
+from leaderboard.starts import compare_with_recorded, load_starts  # noqa: E402
 from leaderboard.store import ResultStore, format_markdown_table, summarize, write_table  # noqa: E402
 from leaderboard.sweeps import (  # noqa: E402
     COUPLINGS,
@@ -154,6 +155,14 @@ def _add_sweep_flags(p: argparse.ArgumentParser, study: str) -> None:
         metavar="DIR",
         help="MAPPO checkpoints DIR/<scenario>.pt (from spin-mappo-train --export) instead of the shipped ones",
     )
+    g.add_argument(
+        "--starts",
+        type=_arg_type(load_starts),
+        metavar="SET",
+        help="replay recorded starts instead of seeded ones: 'paper' (the 15 starts of the paper's Table 1) or "
+        "an .npz file in the same layout (docs/leaderboard.md); seeds are then trial indices (default: all of them), "
+        "the scenarios and the horizon those of the set; writes starts_comparison.md/.csv beside the recorder's finals",
+    )
 
 
 def _add_run_flags(p: argparse.ArgumentParser, study: str) -> None:
@@ -268,20 +277,37 @@ def _config(args: argparse.Namespace) -> Any:
     seeds = d.seeds if args.seeds is None else tuple(range(args.first_seed, args.first_seed + args.seeds))
     if args.seeds is None and args.first_seed:
         seeds = tuple(s + args.first_seed for s in d.seeds)
+    scenarios, steps = tuple(args.scenarios or d.scenarios), args.steps or d.steps
+    if args.starts is not None:  # the set's scenarios, horizon and every trial, unless the flags say otherwise
+        scenarios, steps = tuple(args.scenarios or args.starts.scenarios()), args.steps or args.starts.steps
+        if args.seeds is None:
+            seeds = tuple(range(args.first_seed, min(len(args.starts.trials(s)) or 1 for s in scenarios)))
     return replace(
         d,
-        scenarios=tuple(args.scenarios or d.scenarios),
+        scenarios=scenarios,
         policies=policies,
         policies_explicit=bool(args.policies),
         seeds=seeds,
         n_agents=tuple(args.n or d.n_agents),
-        steps=args.steps or d.steps,
+        steps=steps,
         noise=tuple(args.noise or d.noise),
         dropout=tuple(args.dropout or d.dropout),
         couplings=tuple(args.coupling or d.couplings),
         mapper=args.mapper,
         mappo_checkpoints=args.mappo_checkpoints,
+        starts=args.starts,
     )
+
+
+def _write_start_comparison(args: argparse.Namespace, records: list[dict[str, Any]], out: Path) -> list[str]:
+    """With ``--starts``: per-trial finals beside the recorder's (``starts_comparison.md``/``.csv``); the names written."""
+    starts = getattr(args, "starts", None)
+    rows = [] if starts is None else compare_with_recorded(records, starts)
+    if not rows:
+        return []
+    write_table(out / "starts_comparison.md", rows, float_digits=4)
+    write_table(out / "starts_comparison.csv", rows)
+    return ["starts_comparison.md", "starts_comparison.csv"]
 
 
 def _write_outputs(out: Path, study: str, rows: tuple, records: list[dict[str, Any]], failures_md: str) -> str:
@@ -386,13 +412,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(text + failures_md, end="")
     if args.study == "run":
         print("\nPolicy Ent. is the entropy at the last step (the paper's); Δ ± σ over seeds (population std).")
+    if getattr(args, "starts", None) is not None:
+        print(f"Starts: the recorded set {args.starts.label!r}; seeds are its trial indices.")
+    compared = _write_start_comparison(args, records, out) if records else []
     reused = result.reused if result else 0
     failed = len(result.failures) if result else 0
     unit = "cells" if args.study == "tensor-bench" else "episodes"
     print(
         f"\n{len(records)} {unit} ({reused} from an earlier run, {failed} failed) in "
         f"{time.perf_counter() - start:.1f} s; wrote {out}/results.jsonl, table.md, table.csv, summary.csv"
-        + "".join(f", {p.name}" for p in pngs)
+        + "".join(f", {name}" for name in [*compared, *(p.name for p in pngs)])
     )
     return 1 if failed else 0
 

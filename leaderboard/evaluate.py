@@ -9,7 +9,9 @@ observations the policy acted on.
 Per-episode record (one JSON object in ``results.jsonl``):
 
 - key fields: ``scenario``, ``policy``, ``n_agents``, ``seed``, ``steps``, ``noise_sigma``,
-  ``dropout_rate``, ``coupling`` (SPIN only), ``variant`` (non-default options, else null);
+  ``dropout_rate``, ``coupling`` (SPIN only), ``variant`` (non-default options, else null),
+  ``starts`` (the label of a recorded start set, :mod:`leaderboard.starts`, else null; then
+  ``seed`` is the trial index and ``start`` holds the trial and the recorder's seed);
 - metrics, top level (so that :func:`leaderboard.store.summarize` aggregates them):
   ``initial``/``final`` task metric (the scenario's ``task_metric``), ``improvement``
   (``initial − final``, or ``final − initial`` where the metric's direction is ``"max"``, as
@@ -51,6 +53,7 @@ import spin_envs
 from leaderboard import metrics as M
 from leaderboard.factories import PolicyError, build_policy
 from leaderboard.scenarios import resolve
+from leaderboard.starts import RecordedStart
 from spin_envs.config import WorldConfig
 from spin_policies.topology import build_topology
 
@@ -77,6 +80,8 @@ class EpisodeSpec:
             from ``env_options`` when they are given without one.
         policy_options: Config overrides for a built-in policy, as sorted ``(name, value)``.
         env_options: Config overrides for the env, as sorted ``(name, value)``.
+        start: A recorded start to replay (:mod:`leaderboard.starts`) instead of the seeded
+            one; ``seed`` is then its trial index and still seeds the policy and the stress.
     """
 
     scenario: str
@@ -90,11 +95,20 @@ class EpisodeSpec:
     variant: str | None = None
     policy_options: tuple[tuple[str, Any], ...] = ()
     env_options: tuple[tuple[str, Any], ...] = ()
+    start: RecordedStart | None = None
 
     def __post_init__(self) -> None:
         # Env overrides change the episode, so they must be part of its identity in the store.
         if self.env_options and self.variant is None:
             object.__setattr__(self, "variant", ",".join(f"{k}={v}" for k, v in sorted(self.env_options)))
+        if self.start is not None:
+            start = self.start
+            where = f"recorded start {start.source}:{start.scenario}_trial{start.trial}"
+            if resolve(self.scenario).name != start.scenario or self.seed != start.trial:
+                raise ValueError(f"{where} cannot serve scenario={self.scenario!r}, seed={self.seed}")
+            if self.n_agents != start.n_agents:
+                raise ValueError(f"n_agents={self.n_agents} is invalid for {where}: expected {start.n_agents}")
+            start.reset_options(self.steps)  # raises for a horizon beyond the recorded path
 
     def key_fields(self) -> dict[str, Any]:
         """The record's identity fields (see :data:`leaderboard.store.KEY_FIELDS`)."""
@@ -108,6 +122,7 @@ class EpisodeSpec:
             "dropout_rate": float(self.dropout_rate),
             "coupling": self.coupling,
             "variant": self.variant,
+            "starts": None if self.start is None else self.start.source,
         }
 
     def make_env(self) -> Any:
@@ -180,7 +195,14 @@ def _step_entropy(policy: Any, actions: NDArray[np.float64], who: str) -> float:
     return M.policy_entropy(dist)
 
 
-def rollout(env: Any, policy: Any, seed: int, steps: int | None = None, who: str = "policy") -> Rollout:
+def rollout(
+    env: Any,
+    policy: Any,
+    seed: int,
+    steps: int | None = None,
+    who: str = "policy",
+    options: Mapping[str, Any] | None = None,
+) -> Rollout:
     """Roll ``policy`` through ``env`` for one episode and record the ground truth.
 
     Args:
@@ -189,13 +211,15 @@ def rollout(env: Any, policy: Any, seed: int, steps: int | None = None, who: str
         seed: Seeds ``env.reset`` and ``policy.reset``.
         steps: Steps to take (default: the env's horizon).
         who: The policy's name, for error messages.
+        options: ``env.reset`` options (a recorded start: ``positions``, ``velocities``,
+            ``target_path``); ``None`` for the seeded start.
 
     Raises:
         PolicyError: if the policy returns actions outside the action space.
     """
     base = env.unwrapped
     horizon = base.max_cycles if steps is None else int(steps)
-    obs, _ = env.reset(seed=seed)
+    obs, _ = env.reset(seed=seed, options=None if options is None else dict(options))
     policy.reset(seed)
     agents = list(base.possible_agents)
     positions, targets = [base.positions], [base.targets]
@@ -287,15 +311,25 @@ def _timing(run: Rollout, wall: float) -> dict[str, float]:
     }
 
 
-def _episode(env: Any, policy: Any, spec_fields: dict[str, Any], seed: int, steps: int, who: str) -> dict[str, Any]:
+def _episode(
+    env: Any,
+    policy: Any,
+    spec_fields: dict[str, Any],
+    seed: int,
+    steps: int,
+    who: str,
+    recorded: RecordedStart | None = None,
+) -> dict[str, Any]:
     start = time.perf_counter()
-    run = rollout(env, policy, seed, steps, who)
+    run = rollout(env, policy, seed, steps, who, None if recorded is None else recorded.reset_options(steps))
     base, cfg = env.unwrapped, env.unwrapped.config
     record = dict(spec_fields)
     record["arena_size"] = float(cfg.arena_size)
     record.update(
         score(run, base.scenario_name, cfg.arena_size, cfg.sense_radius, cfg.k_max, cfg.body_radius, config=cfg)
     )
+    if recorded is not None:
+        record["start"] = recorded.describe()
     record["timing"] = _timing(run, time.perf_counter() - start)
     record.update(provenance())
     return record
@@ -310,7 +344,7 @@ def run_episode(spec: EpisodeSpec) -> dict[str, Any]:
     env = spec.make_env()
     try:
         policy = build_policy(spec.policy, env, dict(spec.policy_options))
-        return _episode(env, policy, spec.key_fields(), spec.seed, spec.steps, spec.policy)
+        return _episode(env, policy, spec.key_fields(), spec.seed, spec.steps, spec.policy, spec.start)
     finally:
         env.close()
 
@@ -362,6 +396,7 @@ def evaluate(
         "dropout_rate": rate,
         "coupling": coupling if isinstance(coupling, str) else None,
         "variant": None,
+        "starts": None,
     }
     return [_episode(env, policy, {**fields, "seed": int(s)}, int(s), horizon, who) for s in seeds]
 

@@ -34,18 +34,19 @@ __all__ = [
 
 KEY_FIELDS: tuple[str, ...] = (
     "scenario", "policy", "n_agents", "seed", "steps",
-    "noise_sigma", "dropout_rate", "coupling", "variant",
+    "noise_sigma", "dropout_rate", "coupling", "variant", "starts",
 )  # fmt: skip
-"""Fields that identify an episode; the last four may be absent from a record."""
+"""Fields that identify an episode; the last five may be absent from a record (``starts``:
+the recorded start set of :mod:`leaderboard.starts`, absent or null for seeded starts)."""
 
 _KEY_DEFAULTS: dict[str, Any] = {
-    "noise_sigma": 0.0, "dropout_rate": 0.0, "coupling": None, "variant": None,
+    "noise_sigma": 0.0, "dropout_rate": 0.0, "coupling": None, "variant": None, "starts": None,
 }  # fmt: skip
 
 DEFAULT_GROUP_BY: tuple[str, ...] = tuple(f for f in KEY_FIELDS if f != "seed")
 """A summary row per configuration, aggregated over seeds."""
 
-EpisodeKey = tuple[str, str, int, int, int, float, float, str | None, str | None]
+EpisodeKey = tuple[str, str, int, int, int, float, float, str | None, str | None, str | None]
 
 
 class CorruptRecordError(ValueError):
@@ -118,12 +119,12 @@ def episode_key(record: Mapping[str, Any]) -> EpisodeKey:
     Args:
         record: a result record with ``scenario``, ``policy``, ``n_agents``, ``seed`` and
             ``steps``, and optionally ``noise_sigma`` (default 0.0), ``dropout_rate``
-            (default 0.0), ``coupling`` and ``variant`` (default ``None``; ``""`` counts as
-            absent).
+            (default 0.0), ``coupling``, ``variant`` and ``starts`` (default ``None``; ``""``
+            counts as absent).
 
     Returns:
         ``(scenario, policy, n_agents, seed, steps, noise_sigma, dropout_rate, coupling,
-        variant)``.
+        variant, starts)``.
     """
     missing = [f for f in KEY_FIELDS[:5] if f not in record]
     if missing:
@@ -138,6 +139,7 @@ def episode_key(record: Mapping[str, Any]) -> EpisodeKey:
         _key_float(record, "dropout_rate"),
         _key_optional_str(record, "coupling"),
         _key_optional_str(record, "variant"),
+        _key_optional_str(record, "starts"),
     )
 
 

@@ -18,6 +18,9 @@ registered name or id.
 The default policies are SPIN, APF, CBBA, Lloyd and MAPPO; a default policy that cannot
 be built for a cell (MAPPO without a checkpoint, a module not installed) is left out with
 a note. A policy named explicitly is never left out: its cells fail with the reason.
+
+With a recorded start set (``SweepConfig.starts``, :mod:`leaderboard.starts`), the seeds are
+the set's trial indices and every episode replays its recorded start and target path.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ import spin_envs
 from leaderboard.evaluate import EpisodeSpec
 from leaderboard.factories import build_policy, is_third_party, validate_policy_name
 from leaderboard.scenarios import resolve
+from leaderboard.starts import StartSet
 
 __all__ = ["DEFAULTS", "DEFAULT_POLICIES", "Plan", "SweepConfig", "build_plan", "validate_scenario"]
 
@@ -62,6 +66,8 @@ class SweepConfig:
         mapper: SPIN's mapper (``"paper"`` or ``"trained"``).
         mappo_checkpoints: A folder of MAPPO checkpoints ``<scenario>.pt`` to use instead of
             the shipped ones (the rows get the variant ``checkpoints=<folder>``).
+        starts: Recorded starts to replay (``seeds`` are then its trial indices); ``None``:
+            seeded starts.
     """
 
     scenarios: tuple[str, ...] = ALL_SCENARIOS
@@ -75,6 +81,7 @@ class SweepConfig:
     couplings: tuple[str, ...] = ("product",)
     mapper: str = "paper"
     mappo_checkpoints: str | None = None
+    starts: StartSet | None = None
 
 
 DEFAULTS: dict[str, SweepConfig] = {
@@ -162,6 +169,27 @@ def _stress_levels(study: str, cfg: SweepConfig) -> list[tuple[float, float]]:
     return list(itertools.product(cfg.noise, cfg.dropout))
 
 
+def _check_starts(starts: StartSet, scenarios: Sequence[str], cfg: SweepConfig) -> None:
+    """Whether the recorded ``starts`` serve every cell of ``cfg`` (``ValueError`` naming what they hold)."""
+    where = f"--starts {starts.label}"
+    missing = [s for s in scenarios if not starts.trials(s)]
+    if missing:
+        raise ValueError(f"{where} has no starts for scenario(s) {missing}: it holds {starts.scenarios()}")
+    if tuple(cfg.n_agents) != (starts.n_agents,):
+        sizes = " ".join(map(str, cfg.n_agents))
+        raise ValueError(f"--n {sizes} is invalid with {where}: its starts have N = {starts.n_agents}")
+    if not 1 <= cfg.steps <= starts.steps:
+        raise ValueError(f"--steps {cfg.steps} is invalid with {where}: expected 1 … {starts.steps} (its horizon)")
+    for scenario in scenarios:
+        trials = starts.trials(scenario)
+        beyond = [s for s in cfg.seeds if s not in trials]
+        if beyond:
+            raise ValueError(
+                f"seeds {beyond} are invalid with {where}: seeds are trial indices, and {scenario} has trials "
+                f"0 … {len(trials) - 1}"
+            )
+
+
 def build_plan(study: str, cfg: SweepConfig) -> Plan:
     """The specs of ``study`` (``run``, ``stress``, ``robustness``, ``scaling``, ``diagnostics``).
 
@@ -178,6 +206,8 @@ def build_plan(study: str, cfg: SweepConfig) -> Plan:
             raise ValueError(f"unknown coupling {c!r}: expected one of {list(COUPLINGS)}")
     if cfg.mapper not in ("paper", "trained"):
         raise ValueError(f"unknown mapper {cfg.mapper!r}: expected 'paper' or 'trained'")
+    if cfg.starts is not None:
+        _check_starts(cfg.starts, scenarios, cfg)
     plan = Plan(study, cfg)
     cache: dict[tuple[Any, ...], str | None] = {}
     left_out: dict[tuple[str, str | None, str], str] = {}
@@ -196,6 +226,7 @@ def build_plan(study: str, cfg: SweepConfig) -> Plan:
                     row["coupling"],
                     row["variant"],
                     row["policy_options"],
+                    start=None if cfg.starts is None else cfg.starts.get(scenario, int(seed)),
                 )
                 if spec.policy == "mappo" and cfg.mappo_checkpoints:
                     path = str(Path(cfg.mappo_checkpoints) / f"{scenario}.pt")

@@ -19,6 +19,7 @@ import numpy as np
 
 from leaderboard.factories import display_name
 from leaderboard.scenarios import StressColumn, ordered_scenarios, scenario_label, stress_columns
+from leaderboard.starts import PAPER
 from leaderboard.store import load_paper_table
 
 __all__ = [
@@ -83,6 +84,8 @@ def table1(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]
     (its released prototype reports the final step); the records also hold the mean over steps.
     """
     extra = _varying(records, ["n_agents", "steps", "noise_sigma", "dropout_rate"])
+    # Replayed starts (leaderboard.starts) are always named: they change what Init. means.
+    extra += ["starts"] if any(r.get("starts") for r in records) else []
     paper = {(p["scenario"], p["method"]): p for p in load_paper_table("table1")}
     md: Rows = []
     csv: Rows = []
@@ -128,6 +131,8 @@ def table1(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]
         ref = paper.get((scenario, display_name(g[0]["policy"])))
         if ref is not None and all(_is_paper_config(r) for r in g) and g[0]["n_agents"] == 10:
             pbase = {**base, "Method": display_name(g[0]["policy"]), "Source": "paper", "Seeds": 5}
+            if "starts" in extra:  # the paper's rows come from its own recorded starts
+                pbase["starts"] = PAPER
             md.append(
                 {
                     **pbase,
