@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# CI checks that need packages the main test environment cannot hold (.ci/run calls this with
+# the CI environment active):
+#  1. pettingzoo at the floor that pyproject.toml declares, and at AgileRL's newest (< 1.27):
+#     spin_envs imports and passes PettingZoo's parallel API test on every scenario. Only
+#     pettingzoo itself is swapped (a --no-deps install in a folder put first on PYTHONPATH).
+#  2. BenchMARL (pins torchrl < 0.12, the [train] extra torchrl 0.14) in a second virtual
+#     environment with the [benchmarl] extra: pip check, then tests/benchmarl.
+# Exits non-zero when any of these fails.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+floor=$(python - <<'EOF'
+import tomllib
+
+deps = tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]
+(pettingzoo,) = [d for d in deps if d.startswith("pettingzoo")]
+print(pettingzoo.split(">=")[1].split(",")[0])
+EOF
+)
+for version in "$floor" 1.26.1; do
+    target=".venv-ci-pettingzoo/$version"
+    python -m pip install --quiet --no-deps --target "$target" "pettingzoo==$version"
+    PYTHONPATH="$target" python - "$version" <<'EOF'
+import sys
+
+import pettingzoo
+from pettingzoo.test import parallel_api_test
+
+import spin_envs
+
+assert pettingzoo.__version__.startswith(sys.argv[1]), pettingzoo.__version__
+for name in spin_envs.scenario_names():
+    parallel_api_test(spin_envs.make(name, n_agents=4, max_cycles=20), num_cycles=25)
+print(f"pettingzoo {pettingzoo.__version__}: import spin_envs and parallel_api_test passed")
+EOF
+done
+
+python3 -m venv .venv-ci-benchmarl
+bm=.venv-ci-benchmarl/bin/python
+"$bm" -m pip install --quiet --upgrade pip
+"$bm" -m pip install --quiet "torch==2.13.0" || "$bm" -m pip install --quiet "torch>=2.4,<2.14" \
+    --index-url https://download.pytorch.org/whl/cpu
+"$bm" -m pip install --quiet -e ".[benchmarl]" pytest pytest-timeout
+"$bm" -m pip check
+OMP_NUM_THREADS=1 "$bm" -m pytest tests/benchmarl -q -p no:cacheprovider -o addopts="--import-mode=importlib" -rfE

@@ -1,0 +1,72 @@
+"""Other trainers on spin_envs: an RLlib PPO run with one shared policy, and BenchMARL's import error.
+
+BenchMARL's own tests live in tests/benchmarl (they need the ``[benchmarl]`` extra's
+environment); here the main environment checks what a user without it is told.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import numpy as np
+import pytest
+
+import spin_envs
+
+
+def test_benchmarl_task_without_benchmarl_names_the_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, "benchmarl", None)  # as if BenchMARL were not installed
+    monkeypatch.delitem(sys.modules, "mappo_training.benchmarl_task", raising=False)
+    with pytest.raises(ImportError, match=r"spin-bench\[benchmarl\].*docs/benchmarl.md"):
+        importlib.import_module("mappo_training.benchmarl_task")
+
+
+def test_render_takes_the_mode_that_rllib_passes():
+    from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
+
+    frame = ParallelPettingZooEnv(spin_envs.make("tracking", n_agents=3, render_mode="rgb_array")).render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    assert ParallelPettingZooEnv(spin_envs.make("tracking", n_agents=3)).render() is None
+    plain = spin_envs.make("coverage", n_agents=3)
+    drawing = spin_envs.make("coverage", n_agents=3, render_mode="rgb_array")
+    plain.reset(seed=0)
+    drawing.reset(seed=0)
+    # An explicit mode renders this call in that mode (PettingZoo's older signature).
+    np.testing.assert_array_equal(plain.render("rgb_array"), drawing.render())
+    assert plain.render() is None
+    with pytest.raises(ValueError, match="mode='ansi' is invalid"):
+        plain.render("ansi")
+
+
+def test_rllib_ppo_with_one_shared_policy():
+    import ray
+    from ray.rllib.algorithms.ppo import PPOConfig
+    from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
+    from ray.tune.registry import register_env
+
+    register_env("spin_tracking", lambda cfg: ParallelPettingZooEnv(spin_envs.make("tracking", **cfg)))
+    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    try:
+        config = (
+            PPOConfig()
+            .environment("spin_tracking", env_config={"n_agents": 4, "max_cycles": 25})
+            .multi_agent(policies={"shared"}, policy_mapping_fn=lambda agent_id, episode, **kwargs: "shared")
+            .env_runners(num_env_runners=0, rollout_fragment_length=50)
+            .training(train_batch_size_per_learner=200, minibatch_size=100, num_epochs=1)
+            .debugging(seed=0)
+        )
+        algo = config.build_algo()
+        before = {k: np.array(v, copy=True) for k, v in algo.get_module("shared").get_state().items()}
+        result = algo.train()
+        after = algo.get_module("shared").get_state()
+        algo.stop()
+    finally:
+        ray.shutdown()
+    runners = result["env_runners"]
+    assert runners["num_env_steps_sampled_lifetime"] == 200
+    # One module serves all four agents: 4 x 200 agent steps, 8 episodes of 25 steps.
+    assert runners["num_module_steps_sampled_lifetime"] == {"shared": 800}
+    assert runners["num_episodes_lifetime"] == 8 and runners["episode_len_mean"] == 25
+    assert np.isfinite(runners["episode_return_mean"]) and runners["episode_return_mean"] < 0
+    assert any(not np.array_equal(before[k], np.asarray(after[k])) for k in before)
