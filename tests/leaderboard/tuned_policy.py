@@ -1,0 +1,64 @@
+"""A policy tuned to the public seeds, for the verification tests: it plays well only where it was scored.
+
+``make_policy(env)`` acts as APF on the leaderboard's public seeds 0–4 and uniformly at
+random on every other seed, the behaviour of a submission that memorised its evaluation.
+``make_watching_policy(env)`` checks that its fresh seeds are not on disk before it plays.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import spin_policies
+
+PUBLIC_SEEDS = frozenset(range(5))
+
+
+class PublicSeedPolicy:
+    """APF on a public seed, random actions otherwise."""
+
+    def __init__(self, env: Any) -> None:
+        self._good = spin_policies.make("apf", env)
+        self._bad = spin_policies.make("random", env)
+        self._current = self._good
+
+    def reset(self, seed: int | None = None) -> None:
+        self._current = self._good if seed in PUBLIC_SEEDS else self._bad
+        self._current.reset(seed)
+
+    def act(self, observations: dict[str, Any]) -> dict[str, Any]:
+        return self._current.act(observations)
+
+
+def make_policy(env: Any) -> PublicSeedPolicy:
+    return PublicSeedPolicy(env)
+
+
+class SeedWatchingPolicy:
+    """APF that, on each reset, looks for its seed in the files under ``$SPIN_VERIFY_WATCH``.
+
+    Run by ``spin-leaderboard verify`` with the watched folder set to the output, it fails
+    its episode if a fresh seed (any seed ``>= FRESH_MIN``) is already written there.
+    """
+
+    FRESH_MIN = 1_000_000
+
+    def __init__(self, env: Any) -> None:
+        self._apf = spin_policies.make("apf", env)
+
+    def reset(self, seed: int | None = None) -> None:
+        watched = Path(os.environ.get("SPIN_VERIFY_WATCH", "/nonexistent"))
+        if seed is not None and seed >= self.FRESH_MIN and watched.is_dir():
+            for path in watched.rglob("*"):
+                if path.is_file() and str(seed) in path.read_text(errors="replace"):
+                    raise RuntimeError(f"seed {seed} is already on disk in {path}")
+        self._apf.reset(seed)
+
+    def act(self, observations: dict[str, Any]) -> dict[str, Any]:
+        return self._apf.act(observations)
+
+
+def make_watching_policy(env: Any) -> SeedWatchingPolicy:
+    return SeedWatchingPolicy(env)
