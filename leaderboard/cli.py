@@ -5,8 +5,11 @@ Subcommands (``run`` is the default): ``run`` (Table 1), ``stress`` (Table 2),
 ``diagnostics`` (Fig 2). Each writes into ``--out`` (default ``results/<subcommand>``):
 ``results.jsonl`` (one record per episode, appended as each finishes; a rerun of the same
 command skips what is there), ``table.md``, ``table.csv``, ``summary.csv`` (every metric,
-mean and std) and PNG figures. Exit status: 0, or 1 if some cells failed (the others
-still complete), 2 for bad arguments.
+mean and std), ``probability_of_improvement.csv``, ``performance_profiles.csv``, PNG
+figures and ``study.json`` (the command). ``site``, ``latency`` and ``verify``
+(:mod:`leaderboard.cli_tools`) build the web leaderboard, measure controller cost and check
+a submission on fresh seeds. Exit status: 0, or 1 if some cells failed (the others still
+complete), 2 for bad arguments.
 """
 
 from __future__ import annotations
@@ -25,10 +28,11 @@ from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
-from leaderboard import figures, tables  # noqa: E402
+from leaderboard import cli_tools, figures, stats_report, tables  # noqa: E402
 from leaderboard._io import atomic_write_text  # noqa: E402
 from leaderboard.factories import validate_policy_name  # noqa: E402
 from leaderboard.parallel import SweepResult, run_sweep  # noqa: E402
+from leaderboard.site import write_manifest  # noqa: E402
 from leaderboard.starts import compare_with_recorded, load_starts  # noqa: E402
 from leaderboard.store import ResultStore, format_markdown_table, summarize, write_table  # noqa: E402
 from leaderboard.sweeps import (  # noqa: E402
@@ -47,6 +51,7 @@ SUBCOMMANDS = {
     "scaling": "Fig 4: controller-step and full-loop runtime and final metrics for N = 4 ... 32 (use --workers 1 for timing)",
     "tensor-bench": "Fig 3: one-site densities by MPS contraction vs explicit enumeration, clique sizes 2-6",
     "diagnostics": "Fig 2: six panels per scenario: task metric, clique count, clique size, policy entropy over time, ...",
+    **cli_tools.SUBCOMMANDS,
 }
 _TABLES = {
     "run": tables.table1,
@@ -208,6 +213,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="study", metavar="SUBCOMMAND")
     for name, text in SUBCOMMANDS.items():
         p = sub.add_parser(name, help=text, description=text)
+        if name in cli_tools.SUBCOMMANDS:
+            cli_tools.add_arguments(name, p)
+            continue
         if name == "tensor-bench":
             g = p.add_argument_group("what to run")
             g.add_argument(
@@ -398,6 +406,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if os.getcwd() not in sys.path:  # a third-party policy module may live in the current directory
         sys.path.insert(0, os.getcwd())
     args = build_parser().parse_args(argv)
+    if args.study in cli_tools.SUBCOMMANDS:
+        return cli_tools.main(args, argv)
     out = args.out or Path("results") / args.study
     start = time.perf_counter()
     try:
@@ -409,6 +419,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     failures_md = _failures_section(result) if result else ""
     text = _write_outputs(out, args.study, table_fn(records), records, failures_md) if records else ""
     pngs = [] if args.no_figures else _figures(args.study, records, out)
+    if records and args.study != "tensor-bench":
+        pngs += stats_report.write_comparisons(records, out, figures=not args.no_figures)
+    write_manifest(out, args.study, argv)
     print(text + failures_md, end="")
     if args.study == "run":
         print("\nPolicy Ent. is the entropy at the last step (the paper's); Δ ± σ over seeds (population std).")

@@ -8,6 +8,16 @@ marked ``paper`` in the ``Source`` column; they are shown only for the paper's
 configuration (T = 120, no noise, no dropout; SPIN in ``product`` mode with the paper's mapper).
 Scenario labels, metric columns and their order come from the registered scenarios
 (:mod:`leaderboard.scenarios`); a record of a scenario that is not registered is an error.
+
+Next to the mean, every cell of the final task metric has its interquartile mean and 95%
+stratified-bootstrap interval (:mod:`leaderboard.stats`): the CSV columns ``iqm``,
+``iqm_ci_low`` and ``iqm_ci_high`` (Table 2, one row per N and method across scenarios:
+``<scenario>_iqm``…), beside ``scenario``, ``method``, ``coupling`` and ``variant`` as they
+are written in ``results.jsonl``. Paper rows have no IQM: the paper gives no per-seed values.
+
+Every table of ``run``, ``stress``, ``robustness`` and ``scaling`` ends with the collision-safety
+columns of :mod:`leaderboard.safety` (:func:`~leaderboard.safety.safety_cells`); paper rows
+leave them empty (the paper reports none).
 """
 
 from __future__ import annotations
@@ -18,8 +28,10 @@ from typing import Any
 import numpy as np
 
 from leaderboard.factories import display_name
+from leaderboard.safety import SAFETY_COLUMNS, safety_cells
 from leaderboard.scenarios import StressColumn, ordered_scenarios, scenario_label, stress_columns
 from leaderboard.starts import PAPER
+from leaderboard.stats import Interval, iqm_interval
 from leaderboard.store import load_paper_table
 
 __all__ = [
@@ -28,6 +40,7 @@ __all__ = [
     "label",
     "robustness_table",
     "scaling_table",
+    "stress_cells",
     "stress_table",
     "table1",
     "tensor_table",
@@ -58,6 +71,31 @@ def _stat(
 
 def _pm(mean: float, std: float, digits: int = 3) -> str:
     return f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+#: Markdown header of the IQM cells (Table 2 prefixes it with the scenario's column).
+IQM_COLUMN = "IQM [95% CI]"
+
+
+def _ids(record: Mapping[str, Any]) -> dict[str, Any]:
+    """The names of a row's scenario and method as ``results.jsonl`` writes them."""
+    return {"scenario": record["scenario"], "method": record["policy"]} | {
+        k: record.get(k) for k in ("coupling", "variant")
+    }
+
+
+def _iqm(group: Sequence[Mapping[str, Any]], name: str = "final") -> Interval:
+    """IQM of ``name`` over the group's seeds, with its 95% stratified-bootstrap interval."""
+    return iqm_interval([float(r[name]) for r in group if r.get(name) is not None])
+
+
+def _iqm_csv(est: Interval | None, prefix: str = "") -> dict[str, float | None]:
+    values = (None, None, None) if est is None else (est.point, est.low, est.high)
+    return dict(zip((f"{prefix}iqm", f"{prefix}iqm_ci_low", f"{prefix}iqm_ci_high"), values, strict=True))
+
+
+def _iqm_md(est: Interval, digits: int = 3) -> str:
+    return f"{est.point:.{digits}f} [{est.low:.{digits}f}, {est.high:.{digits}f}]"
 
 
 def _is_paper_config(r: Mapping[str, Any]) -> bool:
@@ -106,6 +144,7 @@ def table1(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]
                 "path_length",
             )
         }
+        final_iqm = _iqm(g)
         base = {
             "Scenario": scenario_label(scenario),
             "Method": method,
@@ -118,15 +157,24 @@ def table1(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]
                 **base,
                 "Init.": stats["initial"][0],
                 "Final": stats["final"][0],
+                IQM_COLUMN: _iqm_md(final_iqm),
                 "Δ ± σ": _pm(*stats["improvement"]),
                 "Policy Ent.": stats["policy_entropy_final"][0],
                 "Spatial Ent.": stats["spatial_entropy"][0],
                 "Voronoi Var.": stats["voronoi_variance"][0],
                 "Path Len.": stats["path_length"][0],
+                **safety_cells(g)[0],
             }
         )
         csv.append(
-            {**base, **{f"{m}_mean": s[0] for m, s in stats.items()}, **{f"{m}_std": s[1] for m, s in stats.items()}}
+            {
+                **base,
+                **{f"{m}_mean": s[0] for m, s in stats.items()},
+                **{f"{m}_std": s[1] for m, s in stats.items()},
+                **safety_cells(g)[1],
+                **_ids(g[0]),
+                **_iqm_csv(final_iqm),
+            }
         )
         ref = paper.get((scenario, display_name(g[0]["policy"])))
         if ref is not None and all(_is_paper_config(r) for r in g) and g[0]["n_agents"] == 10:
@@ -156,6 +204,8 @@ def table1(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]
                     "spatial_entropy_mean": ref["spatial_entropy"],
                     "voronoi_variance_mean": ref["voronoi_variance"],
                     "path_length_mean": ref["path_length"],
+                    **_ids(g[0]),
+                    **_iqm_csv(None),
                 }
             )
     columns = [
@@ -166,11 +216,13 @@ def table1(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]
         "Seeds",
         "Init.",
         "Final",
+        IQM_COLUMN,
         "Δ ± σ",
         "Policy Ent.",
         "Spatial Ent.",
         "Voronoi Var.",
         "Path Len.",
+        *SAFETY_COLUMNS.values(),
     ]
     return md, csv, columns
 
@@ -199,7 +251,9 @@ def stress_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list
     present = ordered_scenarios(r["scenario"] for r in records)
     shown = {s: stress_columns(s) for s in present}
     for s in present:
-        columns += [c.header for c in shown[s]]
+        for c in shown[s]:
+            columns += [c.header, f"{c.header} {IQM_COLUMN}"] if c.with_std else [c.header]
+    columns += list(SAFETY_COLUMNS.values())
     for n, method in sorted(groups, key=lambda k: k[0]):
         g = groups[(n, method)]
         row_md: dict[str, Any] = {
@@ -208,7 +262,7 @@ def stress_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list
             "Source": "spin-bench",
             "Seeds": len({r["seed"] for r in g}),
         }
-        row_csv = dict(row_md)
+        row_csv = {**row_md, "method": g[0]["policy"], "coupling": g[0].get("coupling"), "variant": g[0].get("variant")}
         for s in present:
             sub = [r for r in g if r["scenario"] == s]
             for col, metric, with_std, _ in shown[s]:
@@ -217,12 +271,17 @@ def stress_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list
                 row_csv[col] = None if stat is None else stat[0]
                 if with_std:
                     row_csv[f"{col} std"] = None if stat is None else stat[1]
-        md.append(row_md)
-        csv.append(row_csv)
+                    est = _iqm(sub) if sub else None
+                    row_md[f"{col} {IQM_COLUMN}"] = None if est is None else _iqm_md(est)
+                    row_csv.update(_iqm_csv(est, f"{s}_"))
+        # Safety over every scenario of the row (stress_cells has them per scenario).
+        safe_md, safe_csv = safety_cells(g)
+        md.append(row_md | safe_md)
+        csv.append(row_csv | safe_csv)
         ref = paper.get((n, display_name(g[0]["policy"])))
         if ref is not None and all(_is_paper_config(r) for r in g):
             p_md: dict[str, Any] = {"N": n, "Method": display_name(g[0]["policy"]), "Source": "paper", "Seeds": 3}
-            p_csv = dict(p_md)
+            p_csv = {**p_md, "method": g[0]["policy"], "coupling": g[0].get("coupling"), "variant": g[0].get("variant")}
             for s in present:
                 for c in shown[s]:
                     cell = _paper_cell(ref, c)  # None: the paper did not run this scenario
@@ -234,6 +293,41 @@ def stress_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list
             md.append(p_md)
             csv.append(p_csv)
     return md, csv, columns
+
+
+def stress_cells(records: Sequence[Mapping[str, Any]]) -> Rows:
+    """Table 2 unstacked: one row per scenario, N and method, the paper's row after ours.
+
+    Columns: ``Scenario``, ``Method``, ``Source``, ``N``, ``Seeds``, ``<metric>_mean`` (and
+    ``_std`` where Table 2 shows one) for the scenario's columns of Table 2, then ``scenario``,
+    ``method``, ``coupling``, ``variant``, ``iqm``, ``iqm_ci_low``, ``iqm_ci_high``.
+    """
+    paper = {(int(p["n_agents"]), p["method"]): p for p in load_paper_table("table2")}
+    groups = group_records(records, lambda r: (r["scenario"], r["n_agents"], label(r)))
+    order = _scenario_rank(k[0] for k in groups)
+    rows: Rows = []
+    for scenario, n, method in sorted(groups, key=lambda k: (order[k[0]], k[1])):
+        g = groups[(scenario, n, method)]
+        shown = stress_columns(scenario)
+        base = {"Scenario": scenario_label(scenario), "Method": method, "N": n}
+        row: dict[str, Any] = {**base, "Source": "spin-bench", "Seeds": len({r["seed"] for r in g})}
+        for _, metric, with_std, _ in shown:
+            mean, std = _stat(g, metric)
+            row[f"{metric}_mean"] = mean
+            if with_std:
+                row[f"{metric}_std"] = std
+        rows.append(row | safety_cells(g)[1] | _ids(g[0]) | _iqm_csv(_iqm(g)))
+        ref = paper.get((n, display_name(g[0]["policy"])))
+        cells = [] if ref is None else [cell for cell in (_paper_cell(ref, c) for c in shown) if cell is not None]
+        if len(cells) < len(shown) or not all(_is_paper_config(r) for r in g):
+            continue  # the paper did not run this cell
+        ref_row: dict[str, Any] = {**base, "Method": display_name(g[0]["policy"]), "Source": "paper", "Seeds": 3}
+        for c, (ref_mean, ref_std) in zip(shown, cells, strict=True):
+            ref_row[f"{c.field}_mean"] = ref_mean
+            if c.with_std:
+                ref_row[f"{c.field}_std"] = ref_std
+        rows.append(ref_row | _ids(g[0]) | _iqm_csv(None))
+    return rows
 
 
 def robustness_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]:
@@ -250,6 +344,7 @@ def robustness_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, 
     for key, g in groups.items():
         scenario, method, sigma, rate = key
         mean, std = _stat(g, "final")
+        final_iqm = _iqm(g)
         ent = _stat(g, "policy_entropy")[0]
         ref = clean.get((scenario, method))
         degradation = (mean / ref[0] - 1.0) * 100.0 if ref and ref[0] else None
@@ -262,7 +357,15 @@ def robustness_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, 
             "Seeds": len(g),
         }
         md.append(
-            {**base, "Final": _pm(mean, std), "Degradation %": degradation, "Policy Ent.": ent, "Ent. shift": shift}
+            {
+                **base,
+                "Final": _pm(mean, std),
+                IQM_COLUMN: _iqm_md(final_iqm),
+                "Degradation %": degradation,
+                "Policy Ent.": ent,
+                "Ent. shift": shift,
+                **safety_cells(g)[0],
+            }
         )
         csv.append(
             {
@@ -272,9 +375,25 @@ def robustness_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, 
                 "degradation_pct": degradation,
                 "policy_entropy_mean": ent,
                 "entropy_shift": shift,
+                **safety_cells(g)[1],
+                **_ids(g[0]),
+                **_iqm_csv(final_iqm),
             }
         )
-    return md, csv, ["Scenario", "Method", "σ", "r", "Seeds", "Final", "Degradation %", "Policy Ent.", "Ent. shift"]
+    columns = [
+        "Scenario",
+        "Method",
+        "σ",
+        "r",
+        "Seeds",
+        "Final",
+        IQM_COLUMN,
+        "Degradation %",
+        "Policy Ent.",
+        "Ent. shift",
+        *SAFETY_COLUMNS.values(),
+    ]
+    return md, csv, columns
 
 
 def scaling_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]:
@@ -288,8 +407,18 @@ def scaling_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, lis
         step = _stat(g, "controller_step_s", lambda r: r["timing"])
         loop = _stat(g, "loop_s", lambda r: r["timing"])
         final = _stat(g, "final")
+        final_iqm = _iqm(g)
         base = {"Scenario": scenario_label(key[0]), "Method": key[1], "N": key[2], "Seeds": len(g)}
-        md.append({**base, "Controller ms/step": step[0] * 1e3, "Full loop s": loop[0], "Final": _pm(*final)})
+        md.append(
+            {
+                **base,
+                "Controller ms/step": step[0] * 1e3,
+                "Full loop s": loop[0],
+                "Final": _pm(*final),
+                IQM_COLUMN: _iqm_md(final_iqm),
+                **safety_cells(g)[0],
+            }
+        )
         csv.append(
             {
                 **base,
@@ -299,9 +428,13 @@ def scaling_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, lis
                 "loop_s_std": loop[1],
                 "final_mean": final[0],
                 "final_std": final[1],
+                **safety_cells(g)[1],
+                **_ids(g[0]),
+                **_iqm_csv(final_iqm),
             }
         )
-    return md, csv, ["Scenario", "Method", "N", "Seeds", "Controller ms/step", "Full loop s", "Final"]
+    columns = ["Scenario", "Method", "N", "Seeds", "Controller ms/step", "Full loop s", "Final", IQM_COLUMN]
+    return md, csv, [*columns, *SAFETY_COLUMNS.values()]
 
 
 def diagnostics_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]:
@@ -314,10 +447,12 @@ def diagnostics_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows,
             for m in ("final", "clique_count_final", "clique_size_final", "policy_entropy", "path_length")
         }
         base = {"Scenario": scenario_label(scenario), "Method": method, "Seeds": len(g)}
+        final_iqm = _iqm(g)
         md.append(
             {
                 **base,
                 "Final": _pm(*stats["final"]),
+                IQM_COLUMN: _iqm_md(final_iqm),
                 "Cliques": stats["clique_count_final"][0],
                 "Clique size": stats["clique_size_final"][0],
                 "Policy Ent. (mean over T)": stats["policy_entropy"][0],
@@ -325,13 +460,16 @@ def diagnostics_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows,
             }
         )
         csv.append(
-            {**base, **{f"{m}_mean": s[0] for m, s in stats.items()}, **{f"{m}_std": s[1] for m, s in stats.items()}}
+            {
+                **base,
+                **{f"{m}_mean": s[0] for m, s in stats.items()},
+                **{f"{m}_std": s[1] for m, s in stats.items()},
+                **_ids(g[0]),
+                **_iqm_csv(final_iqm),
+            }
         )
-    return (
-        md,
-        csv,
-        ["Scenario", "Method", "Seeds", "Final", "Cliques", "Clique size", "Policy Ent. (mean over T)", "Path Len."],
-    )
+    columns = ["Scenario", "Method", "Seeds", "Final", IQM_COLUMN, "Cliques", "Clique size"]
+    return md, csv, [*columns, "Policy Ent. (mean over T)", "Path Len."]
 
 
 def tensor_table(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]:
