@@ -29,7 +29,7 @@ from spin_policies.base import BasePolicy, FloatArray, JointView, control_to_dis
 from spin_policies.fields import Method, repulsion
 from spin_policies.mapper import load_mapper
 from spin_policies.targets import assign_goals
-from spin_policies.topology import Topology, build_topology
+from spin_policies.topology import Topology, build_topology, mutual_degrees
 
 Coupling = Literal["product", "interference"]
 Contraction = Literal["auto", "full"]
@@ -252,6 +252,13 @@ class SpinPolicy(BasePolicy):
         """
         return None if self._positions is None else self._step_topology(self._positions)
 
+    def _step_degree(self, positions: FloatArray) -> NDArray[np.intp]:
+        """``(N,)`` degrees of this step's mutual graph; the closed form needs no edge list or cliques."""
+        if self._topology is None:
+            cfg = self.config
+            return mutual_degrees(positions, cfg.clique_radius * self.context.scale, cfg.clique_k)
+        return self._topology.degree
+
     def _step_topology(self, positions: FloatArray) -> Topology:
         """Stage 5 on this step's positions ``(N, 2)``, built once per step."""
         if self._topology is None:
@@ -358,7 +365,7 @@ class SpinPolicy(BasePolicy):
         behaviour = p / p.sum(axis=1, keepdims=True)
         if s_dir is not None and coherence is not None and cfg.post_modulation:
             # Without stages 5-7 there is no interaction graph: no agent has neighbours.
-            degree = self._step_topology(view.positions).degree if cfg.tensor_layer else np.zeros(len(p), np.intp)
+            degree = self._step_degree(view.positions) if cfg.tensor_layer else np.zeros(len(p), np.intp)
             p = self._coverage_post_modulation(p, coherence, degree, s_dir)
         return self._action(p, s, s_norm), behaviour
 

@@ -190,6 +190,15 @@ def _upper_triangle(n: int) -> NDArray[np.bool_]:
     return mask
 
 
+def mutual_degrees(positions: FloatArray, radius: float = 15.0, k: int = 8) -> IntArray:
+    """``(N,)`` degrees of the mutual graph, :attr:`Topology.degree` without the edge list."""
+    n = len(positions)
+    if n <= DENSE_MAX:
+        return _dense_mutual(positions, radius, k).sum(axis=1).astype(np.intp)
+    edges = mutual_knn_edges(positions, radius, k)
+    return np.bincount(edges.ravel(), minlength=n).astype(np.intp)
+
+
 def build_topology(positions: FloatArray, radius: float = 15.0, k: int = 8) -> Topology:
     """Stage 5 of SPIN on the broadcast positions ``(N, 2)``."""
     n = len(positions)

@@ -21,7 +21,7 @@ from spin_policies import tensor
 from spin_policies.base import PolicyContext
 from spin_policies.spin import SpinConfig, SpinPolicy, density_coherence, product_coherence
 from spin_policies.targets import _median_over_agents, consensus, tracking_ring
-from spin_policies.topology import build_topology, knn_within, maximal_cliques, mutual_knn_edges
+from spin_policies.topology import build_topology, knn_within, maximal_cliques, mutual_degrees, mutual_knn_edges
 
 GOLDEN = np.load(Path(__file__).parents[1] / "data" / "golden_prototype_n10.npz")
 CONFIGS = {
@@ -103,16 +103,15 @@ def test_auto_equals_full_along_an_episode(scenario: str) -> None:
         obs, *_ = env.step(dict(zip(fast.context.agents, actions.astype(np.float32), strict=True)))
 
 
-def test_the_fast_path_builds_the_topology_only_when_asked() -> None:
-    ctx = context("tracking", 30)
-    policy = SpinPolicy(ctx)
+@pytest.mark.parametrize("scenario", ["tracking", "coverage"])
+def test_the_fast_path_builds_the_topology_only_when_asked(scenario: str) -> None:
+    policy = SpinPolicy(context(scenario, 30))
     assert policy.last_topology() is None
     rng = np.random.default_rng(0)
     x = rng.uniform(35.0, 65.0, size=(30, 2))
-    policy.act_array(
-        spin_envs.build_observations(x, np.zeros((30, 2)), np.array([[50.0, 50.0]]), CONFIGS["tracking"]())
-    )
-    assert policy._topology is None  # the product state's closed form needed no cliques
+    targets = rng.uniform(10.0, 90.0, size=(N_TARGETS[scenario], 2))
+    policy.act_array(spin_envs.build_observations(x, np.zeros((30, 2)), targets, CONFIGS[scenario](n_agents=30)))
+    assert policy._topology is None  # the closed form needed no cliques (Coverage: the degrees only)
     topology = policy.last_topology()
     assert topology is not None
     assert topology.cliques == build_topology(x.astype(np.float32).astype(np.float64)).cliques
@@ -175,6 +174,7 @@ def test_dense_mutual_graph_matches_the_sorted_lists(n: int, spread: float, k: i
     assert edges.tolist() == sorted(edges.tolist())
     topology = build_topology(x, 15.0, k)
     np.testing.assert_array_equal(topology.degree, np.bincount(edges.ravel(), minlength=n))
+    np.testing.assert_array_equal(mutual_degrees(x, 15.0, k), topology.degree)
     assert topology.by_size.keys() == maximal_cliques(n, edges).keys()
 
 
@@ -183,6 +183,7 @@ def test_kd_tree_edges_are_lexicographic() -> None:
     edges = mutual_knn_edges(x, 15.0, 8)
     assert edges.tolist() == sorted(edges.tolist())
     assert {tuple(e) for e in edges.tolist()} == reference_mutual_edges(x, 15.0, 8)
+    np.testing.assert_array_equal(mutual_degrees(x, 15.0, 8), np.bincount(edges.ravel(), minlength=300))
 
 
 @settings(max_examples=60, deadline=None)
