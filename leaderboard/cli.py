@@ -8,8 +8,13 @@ command skips what is there), ``table.md``, ``table.csv``, ``summary.csv`` (ever
 mean and std), ``probability_of_improvement.csv``, ``performance_profiles.csv``, PNG
 figures and ``study.json`` (the command). ``site``, ``latency`` and ``verify``
 (:mod:`leaderboard.cli_tools`) build the web leaderboard, measure controller cost and check
-a submission on fresh seeds. Exit status: 0, or 1 if some cells failed (the others still
-complete), 2 for bad arguments.
+a submission on fresh seeds.
+
+Exit status (:data:`EXIT_CODES`): 0 everything ran and was written; 1 some cells failed
+(the others complete and are written); 2 bad arguments; 3 nothing was written (every cell
+failed, nothing was left to run, or ``--out`` cannot be written); 4 ``--out`` is in use by
+another run; 130 interrupted (a rerun resumes). ``--policy`` imports and runs the named
+module's code; only then is the current directory put on ``sys.path``.
 """
 
 from __future__ import annotations
@@ -20,7 +25,6 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
@@ -28,10 +32,10 @@ from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
-from leaderboard import cli_tools, figures, stats_report, tables  # noqa: E402
-from leaderboard._io import atomic_write_text  # noqa: E402
-from leaderboard.factories import validate_policy_name  # noqa: E402
-from leaderboard.parallel import SweepResult, run_sweep  # noqa: E402
+from leaderboard import ablation, cli_tools, figures, stats_report, tables  # noqa: E402
+from leaderboard._io import FolderInUse, atomic_write_text, folder_lock  # noqa: E402
+from leaderboard.factories import is_third_party, validate_policy_name  # noqa: E402
+from leaderboard.parallel import DEFAULT_EPISODE_TIMEOUT, SweepResult, run_sweep  # noqa: E402
 from leaderboard.site import write_manifest  # noqa: E402
 from leaderboard.starts import compare_with_recorded, load_starts  # noqa: E402
 from leaderboard.store import ResultStore, format_markdown_table, summarize, write_table  # noqa: E402
@@ -52,7 +56,21 @@ SUBCOMMANDS = {
     "tensor-bench": "Fig 3: one-site densities by MPS contraction vs explicit enumeration, clique sizes 2-6",
     "diagnostics": "Fig 2: six panels per scenario: task metric, clique count, clique size, policy entropy over time, ...",
     **cli_tools.SUBCOMMANDS,
+    "ablation": ablation.DESCRIPTION,
 }
+#: Subcommands whose module brings its own flags (``add_arguments``) and handler (``main``).
+_OWN_MODULES = {"ablation": ablation}
+EXIT_OK, EXIT_FAILED_CELLS, EXIT_USAGE, EXIT_NOTHING_WRITTEN, EXIT_IN_USE, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
+EXIT_CODES = {
+    EXIT_OK: "everything ran and was written",
+    EXIT_FAILED_CELLS: "some cells failed; the others were written",
+    EXIT_USAGE: "bad arguments",
+    EXIT_NOTHING_WRITTEN: "nothing was written (every cell failed, none was left to run, or --out cannot be written)",
+    EXIT_IN_USE: "--out is in use by another run",
+    EXIT_INTERRUPTED: "interrupted; a rerun resumes",
+}
+#: Files a study derives from its records (removed when a rerun has no records to derive them from).
+DERIVED_FILES = ("table.md", "table.csv", "summary.csv")
 _TABLES = {
     "run": tables.table1,
     "stress": tables.stress_table,
@@ -77,6 +95,13 @@ def _positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
         raise ValueError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not value > 0 or value == float("inf"):
+        raise ValueError(f"expected a finite number > 0, got {text!r}")
     return value
 
 
@@ -113,7 +138,8 @@ def _add_sweep_flags(p: argparse.ArgumentParser, study: str) -> None:
         type=_arg_type(validate_policy_name),
         metavar="MODULE:FACTORY",
         help="add a third-party policy: an importable factory(env) -> policy obeying the spin_policies "
-        "protocol (the current directory is on sys.path); repeatable",
+        "protocol. This imports and runs that module's code (in processes of its own; the factory gets an "
+        "observation-only view of the env); the current directory is put on sys.path for it. Repeatable",
     )
     g.add_argument(
         "--seeds", type=_arg_type(_positive_int), metavar="K", help=f"number of seeds (default: {len(d.seeds)})"
@@ -194,7 +220,20 @@ def _add_run_flags(p: argparse.ArgumentParser, study: str) -> None:
             metavar="ADDR",
             help="Ray cluster to join (e.g. 'auto' or 'ray://host:10001'); default: start a local one",
         )
-    g.add_argument("--out", type=Path, metavar="DIR", help=f"output folder (default: results/{study})")
+        g.add_argument(
+            "--episode-timeout",
+            type=_arg_type(_positive_float),
+            default=DEFAULT_EPISODE_TIMEOUT,
+            metavar="SECONDS",
+            help="stop an episode (or the import of a --policy module) that takes longer and fail that cell "
+            f"(default: {DEFAULT_EPISODE_TIMEOUT:g})",
+        )
+    g.add_argument(
+        "--out",
+        type=Path,
+        metavar="DIR",
+        help=f"output folder (default: results/{study}); one run at a time (others exit with status 4)",
+    )
     g.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     g.add_argument("--no-figures", action="store_true", help="write the tables only")
 
@@ -212,9 +251,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="study", metavar="SUBCOMMAND")
     for name, text in SUBCOMMANDS.items():
-        p = sub.add_parser(name, help=text, description=text)
+        # argparse %-formats a help string: a literal % ("95% intervals") must be doubled.
+        p = sub.add_parser(name, help=text.replace("%", "%%"), description=text)
         if name in cli_tools.SUBCOMMANDS:
             cli_tools.add_arguments(name, p)
+            continue
+        if name in _OWN_MODULES:
+            _OWN_MODULES[name].add_arguments(p)
             continue
         if name == "tensor-bench":
             g = p.add_argument_group("what to run")
@@ -319,6 +362,7 @@ def _write_start_comparison(args: argparse.Namespace, records: list[dict[str, An
 
 
 def _write_outputs(out: Path, study: str, rows: tuple, records: list[dict[str, Any]], failures_md: str) -> str:
+    """Write table.md, table.csv and summary.csv (:data:`DERIVED_FILES`); return the Markdown table."""
     md_rows, csv_rows, columns = rows
     text = format_markdown_table(md_rows, columns)
     atomic_write_text(out / "table.md", text + failures_md)
@@ -338,7 +382,10 @@ def _figures(study: str, records: list[dict[str, Any]], out: Path) -> list[Path]
     if study == "run":
         return [figures.run_figure(records, out / "table1.png")]
     if study == "stress":
-        return [figures.stress_figure(records, out / "stress.png")]
+        return [
+            figures.stress_figure(records, out / "stress.png"),
+            figures.overlap_figure(records, out / "overlaps.png"),
+        ]
     if study == "robustness":
         return [
             figures.noise_figure(records, out / "robustness_noise.png"),
@@ -387,39 +434,71 @@ def _sweep(args: argparse.Namespace, out: Path) -> tuple[list[dict[str, Any]], S
         address=args.address,
         progress=not args.no_progress,
         desc=args.study,
+        episode_timeout=args.episode_timeout,
+        need_traces=args.study == "diagnostics",
     )
-    errors = out / "errors.jsonl"
-    if result.failures:
-        atomic_write_text(
-            errors, "".join(json.dumps({**f.spec.key_fields(), "error": f.message}) + "\n" for f in result.failures)
-        )
-    elif errors.exists():
-        errors.unlink()
+    # Appended, never replaced: the file keeps the failures of every run, each with its time.
+    errors = ResultStore(out / "errors.jsonl")
+    when = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    for failure in result.failures:
+        errors.append({**failure.spec.key_fields(), "error": failure.message, "time": when})
     return result.records, result
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``spin-leaderboard`` and ``python -m leaderboard``."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or (argv[0] not in SUBCOMMANDS and argv[0] not in ("-h", "--help")):
-        argv = ["run", *argv]
-    if os.getcwd() not in sys.path:  # a third-party policy module may live in the current directory
-        sys.path.insert(0, os.getcwd())
-    args = build_parser().parse_args(argv)
-    if args.study in cli_tools.SUBCOMMANDS:
-        return cli_tools.main(args, argv)
-    out = args.out or Path("results") / args.study
+def _policy_path(args: argparse.Namespace) -> None:
+    """Put the current directory on ``sys.path`` only when a ``--policy module:factory`` needs it.
+
+    Otherwise it is taken off (``python -m`` puts it there), unless spin-bench itself is
+    imported from it, so that a stray ``torch.py`` in the current folder never runs.
+    """
+    names: list[str] = []
+    for attr in ("policy", "policies"):
+        value = getattr(args, attr, None)
+        names += [value] if isinstance(value, str) else list(value or [])
+    cwd = os.path.realpath(os.getcwd())
+    if any(is_third_party(n) for n in names):
+        if cwd not in [os.path.realpath(p or ".") for p in sys.path]:
+            sys.path.insert(0, cwd)
+        return
+    project = os.path.realpath(Path(__file__).resolve().parents[1])
+    if cwd != project:
+        sys.path[:] = [p for p in sys.path if os.path.realpath(p or ".") != cwd]
+
+
+def _remove_derived(out: Path) -> list[str]:
+    """Delete the tables an earlier run left in ``out`` (they do not describe this run)."""
+    removed = []
+    for name in DERIVED_FILES:
+        if (out / name).is_file():
+            (out / name).unlink()
+            removed.append(name)
+    return removed
+
+
+def _run_study(args: argparse.Namespace, argv: Sequence[str], out: Path) -> int:
     start = time.perf_counter()
     try:
         records, result = _sweep(args, out)
     except (ValueError, RuntimeError) as err:
         print(f"spin-leaderboard: error: {err}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     table_fn = tables.tensor_table if args.study == "tensor-bench" else _TABLES[args.study]
     failures_md = _failures_section(result) if result else ""
-    text = _write_outputs(out, args.study, table_fn(records), records, failures_md) if records else ""
+    reused = result.reused if result else 0
+    failed = len(result.failures) if result else 0
+    unit = "cells" if args.study == "tensor-bench" else "episodes"
+    if not records:
+        removed = _remove_derived(out)
+        print(failures_md, end="")
+        print(
+            f"\nno {unit} to tabulate ({failed} failed): no table was written"
+            + (f"; removed the earlier run's {', '.join(removed)} from {out}" if removed else ""),
+            file=sys.stderr,
+        )
+        return EXIT_NOTHING_WRITTEN
+    text = _write_outputs(out, args.study, table_fn(records), records, failures_md)
     pngs = [] if args.no_figures else _figures(args.study, records, out)
-    if records and args.study != "tensor-bench":
+    if args.study != "tensor-bench":
         pngs += stats_report.write_comparisons(records, out, figures=not args.no_figures)
     write_manifest(out, args.study, argv)
     print(text + failures_md, end="")
@@ -427,16 +506,47 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("\nPolicy Ent. is the entropy at the last step (the paper's); Δ ± σ over seeds (population std).")
     if getattr(args, "starts", None) is not None:
         print(f"Starts: the recorded set {args.starts.label!r}; seeds are its trial indices.")
-    compared = _write_start_comparison(args, records, out) if records else []
-    reused = result.reused if result else 0
-    failed = len(result.failures) if result else 0
-    unit = "cells" if args.study == "tensor-bench" else "episodes"
+    written = [*DERIVED_FILES, *_write_start_comparison(args, records, out), *(p.name for p in pngs)]
+    written += ["errors.jsonl (appended)"] if failed else []
     print(
         f"\n{len(records)} {unit} ({reused} from an earlier run, {failed} failed) in "
-        f"{time.perf_counter() - start:.1f} s; wrote {out}/results.jsonl, table.md, table.csv, summary.csv"
-        + "".join(f", {name}" for name in [*compared, *(p.name for p in pngs)])
+        f"{time.perf_counter() - start:.1f} s; records in {out}/results.jsonl; wrote {', '.join(written)}"
     )
-    return 1 if failed else 0
+    return EXIT_FAILED_CELLS if failed else EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``spin-leaderboard`` and ``python -m leaderboard``; returns an :data:`EXIT_CODES` status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or (argv[0] not in SUBCOMMANDS and argv[0] not in ("-h", "--help")):
+        argv = ["run", *argv]
+    args = build_parser().parse_args(argv)
+    _policy_path(args)
+    if args.study in cli_tools.SUBCOMMANDS:
+        return cli_tools.main(args, argv)
+    if args.study in _OWN_MODULES:
+        return _OWN_MODULES[args.study].main(args, argv)
+    out = args.out or Path("results") / args.study
+    try:
+        with folder_lock(out):
+            # Fail now, not after the first episode, if the results file cannot be appended to.
+            with open(out / "results.jsonl", "ab"):
+                pass
+            return _run_study(args, argv, out)
+    except FolderInUse as err:
+        print(f"spin-leaderboard: error: --out {err}", file=sys.stderr)
+        return EXIT_IN_USE
+    except KeyboardInterrupt:
+        print(
+            f"\nspin-leaderboard: interrupted; the finished episodes are in {out}/results.jsonl and a rerun of the "
+            "same command resumes",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
+    except OSError as err:
+        where = f" {err.filename}" if err.filename else ""
+        print(f"spin-leaderboard: error: cannot write to --out {out}:{where}: {err.strerror or err}", file=sys.stderr)
+        return EXIT_NOTHING_WRITTEN
 
 
 if __name__ == "__main__":

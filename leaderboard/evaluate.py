@@ -22,14 +22,22 @@ Per-episode record (one JSON object in ``results.jsonl``):
   ``lloyd_cost``, ``coverage_ratio``, ``min_distance`` and ``overlaps`` (final state),
   ``lloyd_cost_initial`` (the start's Lloyd cost, for Coverage's "better than the start"),
   ``min_distance_episode`` (over all T + 1 states), ``overlaps_episode`` (overlapping pairs
-  summed over the T + 1 states), ``steps_to_90``, ``clique_count_final``,
+  summed over the T + 1 states), the collision-safety metrics of :mod:`leaderboard.safety`
+  over the T post-step states (``overlap_events``, ``overlap_fraction``, ``min_separation``,
+  ``wall_contacts``), ``steps_to_90``, ``clique_count_final``,
   ``clique_size_final`` and, where the targets are goals (``target_kind == "goal"``, as in
   MultiGoal), ``goal_balance`` (agents per goal);
 - ``traces``: per-state ``task``, ``clique_count``, ``clique_size`` (length T + 1), per-step
   ``policy_entropy`` (length T), ``final_positions`` and ``final_targets``;
 - ``timing``: wall-clock seconds (kept apart: they are the only fields that differ between
   two runs of the same spec);
-- ``version`` and ``git_revision`` of the code that produced it.
+- ``version`` and ``git_revision`` of the code that produced it, and the ``fingerprint`` of
+  the policy (:func:`leaderboard.factories.policy_fingerprint`, or the source hash of a
+  third-party module): a rerun reuses a record only while its fingerprint is current.
+
+Every policy gets the env's observation-only view (:mod:`leaderboard.view`), never the env;
+a third-party policy runs in a process of its own (:mod:`leaderboard.host`) and sees only
+its observations, under a deadline.
 
 Cliques are computed for every policy alike, from the true positions, with SPIN's own
 topology (:func:`spin_policies.topology.build_topology`: radius graph R = 15, ``k_max = 8``
@@ -51,16 +59,27 @@ from numpy.typing import NDArray
 
 import spin_envs
 from leaderboard import metrics as M
-from leaderboard.factories import PolicyError, build_policy
+from leaderboard import safety
+from leaderboard.factories import PolicyError, build_policy, check_actions, is_third_party, policy_fingerprint
+from leaderboard.host import Deadline, RemotePolicy, host_for
+from leaderboard.records import RECORD_METRICS, record_problem  # re-exported: the evaluator's contract
 from leaderboard.scenarios import resolve
 from leaderboard.starts import RecordedStart
+from leaderboard.view import EnvDescription
 from spin_envs.config import WorldConfig
 from spin_policies.topology import build_topology
 
-__all__ = ["EpisodeSpec", "PolicyError", "evaluate", "provenance", "rollout", "run_episode", "score"]
-
-#: Tolerance on the action box: float32 rounding of a value in [0, 1] stays inside it.
-_ACTION_TOL = 1e-6
+__all__ = [
+    "RECORD_METRICS",
+    "EpisodeSpec",
+    "PolicyError",
+    "evaluate",
+    "provenance",
+    "record_problem",
+    "rollout",
+    "run_episode",
+    "score",
+]
 
 
 @dataclass(frozen=True)
@@ -156,31 +175,6 @@ class Rollout:
     env_seconds: NDArray[np.float64] = field(repr=False)
 
 
-def _check_actions(actions: Any, agents: Sequence[str], who: str) -> NDArray[np.float64]:
-    """Validate a joint action dict against ``Box(0, 1, (5,))`` per agent; return ``(N, 5)``."""
-    if not isinstance(actions, Mapping):
-        raise PolicyError(f"policy {who!r} returned {type(actions).__name__}: expected a dict keyed by agent")
-    if set(actions) != set(agents):
-        missing = [a for a in agents if a not in actions][:5]
-        unknown = sorted(map(str, set(actions) - set(agents)))[:5]
-        raise PolicyError(f"policy {who!r} returned actions for the wrong agents: missing {missing}, unknown {unknown}")
-    rows = []
-    for agent in agents:
-        try:
-            row = np.asarray(actions[agent], dtype=np.float64)
-        except (TypeError, ValueError) as err:
-            raise PolicyError(f"policy {who!r}: action of {agent} is not numeric ({err})") from None
-        if row.shape != (5,):
-            raise PolicyError(f"policy {who!r}: action of {agent} has shape {row.shape}, expected (5,)")
-        if not np.all(np.isfinite(row)) or row.min() < -_ACTION_TOL or row.max() > 1 + _ACTION_TOL:
-            raise PolicyError(
-                f"policy {who!r}: action of {agent} is {np.round(row, 4).tolist()}, outside the action space "
-                "Box(0, 1, (5,)) [hold, left, right, down, up]"
-            )
-        rows.append(row)
-    return np.stack(rows)
-
-
 def _step_entropy(policy: Any, actions: NDArray[np.float64], who: str) -> float:
     """Mean over agents of the entropy of the behaviour distribution, else of the normalised action."""
     getter = getattr(policy, "behaviour_distribution", None)
@@ -228,7 +222,7 @@ def rollout(
         t0 = time.perf_counter()
         actions = policy.act(obs)
         t1 = time.perf_counter()
-        array = _check_actions(actions, agents, who)
+        array = check_actions(actions, agents, who)
         entropies[t] = _step_entropy(policy, array, who)
         t2 = time.perf_counter()
         obs, _, _, truncations, _ = env.step(actions)
@@ -285,6 +279,10 @@ def score(
         "overlaps": M.overlap_count(final_pos, min_d),
         "min_distance_episode": float(min(M.min_pairwise_distance(p) for p in pos)),
         "overlaps_episode": int(sum(M.overlap_count(p, min_d) for p in pos)),
+        "overlap_events": safety.overlap_events(pos, body_radius),
+        "overlap_fraction": safety.overlap_fraction(pos, body_radius),
+        "min_separation": safety.min_separation(pos),
+        "wall_contacts": safety.wall_contacts(pos, arena_size, body_radius),
         "steps_to_90": M.steps_to_fraction(task, 0.9, up),
         "clique_count_final": topologies[-1].count,
         "clique_size_final": topologies[-1].mean_size,
@@ -335,16 +333,33 @@ def _episode(
     return record
 
 
-def run_episode(spec: EpisodeSpec) -> dict[str, Any]:
+def run_episode(spec: EpisodeSpec, timeout: float | None = None) -> dict[str, Any]:
     """One episode as a pure function of its spec (the unit of work of every sweep).
 
+    A built-in policy is built here from the env's observation-only view; a third-party one
+    runs in its own process (:mod:`leaderboard.host`), which is started before the env exists
+    here and only ever sees observations.
+
+    Args:
+        spec: The episode.
+        timeout: Seconds the third-party policy's part of the episode (import included) may take.
+
     Raises:
-        PolicyError: if the policy cannot be built or misbehaves.
+        PolicyError: if the policy cannot be built, misbehaves, or runs out of time.
     """
+    deadline = Deadline.after(timeout)
+    host = host_for(spec.policy, deadline) if is_third_party(spec.policy) else None
     env = spec.make_env()
     try:
-        policy = build_policy(spec.policy, env, dict(spec.policy_options))
-        return _episode(env, policy, spec.key_fields(), spec.seed, spec.steps, spec.policy, spec.start)
+        if host is not None:
+            policy: Any = RemotePolicy(host, EnvDescription.of(env), deadline)
+            fingerprint = host.fingerprint
+        else:
+            policy = build_policy(spec.policy, env, dict(spec.policy_options))
+            fingerprint = policy_fingerprint(spec.policy, spec.scenario, dict(spec.policy_options))
+        record = _episode(env, policy, spec.key_fields(), spec.seed, spec.steps, spec.policy, spec.start)
+        record["fingerprint"] = fingerprint
+        return record
     finally:
         env.close()
 
@@ -364,8 +379,9 @@ def evaluate(
     """Score a policy on the given seeds; one record per episode (see the module docstring).
 
     Args:
-        policy: A built-in name or ``"module:factory"``; a factory ``factory(env) -> policy``;
-            or a policy object (reused across seeds: its ``reset(seed)`` must forget the episode).
+        policy: A built-in name or ``"module:factory"`` (run in a process of its own); a factory
+            ``factory(view) -> policy`` (it gets the env's observation-only view); or a policy
+            object (reused across seeds: its ``reset(seed)`` must forget the episode).
         env: A scenario name / id (built with ``n_agents``, ``steps``, ``noise_sigma`` and
             ``dropout_rate``), or a spin_envs env to use as it is.
         seeds: Episode seeds.
@@ -380,7 +396,10 @@ def evaluate(
         env = EpisodeSpec(env, "-", n_agents, 0, steps, noise_sigma, dropout_rate).make_env()
     base = env.unwrapped
     horizon = int(base.max_cycles)
-    if isinstance(policy, str) or callable(policy) and not hasattr(policy, "act"):
+    if isinstance(policy, str) and is_third_party(policy):
+        who = name or policy
+        policy = RemotePolicy(host_for(policy, Deadline.after(None)), EnvDescription.of(env), Deadline.after(None))
+    elif isinstance(policy, str) or callable(policy) and not hasattr(policy, "act"):
         who = name or (policy if isinstance(policy, str) else str(getattr(policy, "__qualname__", "factory")))
         policy = build_policy(policy, env, policy_options)
     else:

@@ -1,8 +1,9 @@
 """The results file, its summaries and the tables written from it.
 
 One episode is one JSON object on one line of ``results.jsonl``. A sweep appends a line as
-each episode finishes, and a rerun reads :meth:`ResultStore.done_keys` to skip the episodes
-already there, so an interrupted sweep resumes where it stopped. Tables (``table.md``,
+each episode finishes, and a rerun reuses the records already there whose key and policy
+fingerprint match (and whose metrics are valid), so an interrupted sweep resumes where it
+stopped; :func:`differing_fields` tells two records of one episode apart. Tables (``table.md``,
 ``table.csv``) are derived from the records and replaced atomically.
 
 Non-finite floats are written as JSON's common extension (``NaN``, ``Infinity``), which
@@ -28,7 +29,7 @@ from leaderboard._io import atomic_write_text
 
 __all__ = [
     "DEFAULT_GROUP_BY", "KEY_FIELDS", "CorruptRecordError", "EpisodeKey", "LoadResult",
-    "ResultStore", "episode_key", "format_csv_table", "format_markdown_table",
+    "VOLATILE_FIELDS", "ResultStore", "differing_fields", "episode_key", "format_csv_table", "format_markdown_table",
     "load_paper_table", "summarize", "write_table",
 ]  # fmt: skip
 
@@ -234,7 +235,20 @@ class ResultStore:
         Raises:
             CorruptRecordError: in strict mode, naming the first bad line.
         """
-        records: list[dict[str, Any]] = []
+        numbered, bad = self._read(strict)
+        records = [record for _, record in numbered]
+        if strict:
+            return records
+        if bad:
+            warnings.warn(f"{self.path}: skipped corrupt lines {bad}", stacklevel=2)
+        return LoadResult(records, bad)
+
+    def load_numbered(self) -> tuple[list[tuple[int, dict[str, Any]]], list[int]]:
+        """A lenient :meth:`load` without the warning: ``([(line number, record), ...], bad line numbers)``."""
+        return self._read(strict=False)
+
+    def _read(self, strict: bool) -> tuple[list[tuple[int, dict[str, Any]]], list[int]]:
+        numbered: list[tuple[int, dict[str, Any]]] = []
         bad: list[int] = []
         data = self.path.read_bytes() if self.path.exists() else b""
         lines = data.split(b"\n")
@@ -252,18 +266,14 @@ class ResultStore:
                     reason = f"not valid JSON: {exc}"
                 else:
                     if isinstance(value, dict):
-                        records.append(value)
+                        numbered.append((number, value))
                     else:
                         reason = f"a JSON {type(value).__name__}, not an object"
             if reason is not None:
                 if strict:
                     raise CorruptRecordError(self.path, number, reason)
                 bad.append(number)
-        if strict:
-            return records
-        if bad:
-            warnings.warn(f"{self.path}: skipped corrupt lines {bad}", stacklevel=2)
-        return LoadResult(records, bad)
+        return numbered, bad
 
     def done_keys(self) -> set[EpisodeKey]:
         """Keys of the episodes already recorded, for a rerun to skip.
@@ -273,6 +283,16 @@ class ResultStore:
         """
         records, _ = self.load(strict=False)
         return {episode_key(r) for r in records}
+
+
+#: Fields that legitimately differ between two runs of the same episode.
+VOLATILE_FIELDS: frozenset[str] = frozenset({"timing", "git_revision", "version"})
+
+
+def differing_fields(a: Mapping[str, Any], b: Mapping[str, Any], ignore: Iterable[str] = VOLATILE_FIELDS) -> list[str]:
+    """Fields (other than ``ignore``) whose values differ between two records of one episode."""
+    skip = set(ignore)
+    return sorted(k for k in set(a) | set(b) if k not in skip and a.get(k) != b.get(k))
 
 
 # ----------------------------------------------------------------------------- summaries

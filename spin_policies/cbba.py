@@ -33,6 +33,14 @@ that ``(N, n_slots + 1)`` array; the 5-way ``P`` is :meth:`CbbaPolicy.control_di
 Target estimates: the auction runs on the consensus targets (all agents must agree on
 the slot set to auction it); each agent then steers to its slot placed on its own
 estimate of the slot's target (see :mod:`spin_policies.targets`).
+
+**Swarm scale.** Up to ``dense_max`` agents (256) both auctions run on the dense ``(N, S)``
+distance matrix as above. Beyond, they run on a KD-tree over the slots and sparse lists
+(:mod:`spin_policies.auction`), which give the same assignments in ``O(N + S)`` memory; the
+repulsion over every peer stays global, as the paper defines it (``O(N²)`` work, compiled,
+:func:`~spin_policies.swarm_kernels.inverse_square_sum`); the bid distribution is only built
+when asked for, and the policy-entropy metric reads :meth:`CbbaPolicy.behaviour_entropy`
+instead, computed without the ``(N, S)`` matrix.
 """
 
 from __future__ import annotations
@@ -45,7 +53,9 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 from scipy.special import softmax
 
+from spin_policies import swarm_kernels
 from spin_policies.apf import radial_pair_sum
+from spin_policies.auction import local_cbaa_assign, sparse_auction_assign
 from spin_policies.base import (
     BasePolicy,
     FloatArray,
@@ -102,6 +112,8 @@ class CbbaConfig:
         boundary_margin: Width of the wall field.
         bid_pin: Pin mass of the bid distribution used for the policy-entropy metric.
         consensus_rounds: :class:`LocalCbbaPolicy` only: auction/consensus rounds per step.
+        dense_max: Up to this many agents the auctions use the dense ``(N, S)`` distance
+            matrix; above it a KD-tree and sparse lists (the same assignments, less memory).
     """
 
     tracking: CbbaSlots = CbbaSlots(9.0, 0.04)
@@ -113,6 +125,7 @@ class CbbaConfig:
     boundary_margin: float = 18.0
     bid_pin: float = 0.04
     consensus_rounds: int = 3
+    dense_max: int = 256
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -125,6 +138,8 @@ class CbbaConfig:
         rounds = self.consensus_rounds
         if not isinstance(rounds, int) or isinstance(rounds, bool) or rounds < 1:
             raise ValueError(f"CbbaConfig.consensus_rounds={rounds!r} is invalid: expected an integer >= 1")
+        if not isinstance(self.dense_max, int) or isinstance(self.dense_max, bool) or self.dense_max < 0:
+            raise ValueError(f"CbbaConfig.dense_max={self.dense_max!r} is invalid: expected an integer >= 0")
 
 
 def slot_layout(targets: FloatArray, n_agents: int, radius: float) -> tuple[FloatArray, IntArray, FloatArray]:
@@ -186,9 +201,20 @@ def auction_assign(benefit: FloatArray) -> IntArray:
     return slot_of
 
 
+#: Above this many agents the all-pairs repulsion runs compiled instead of in NumPy blocks.
+REPULSION_DENSE_MAX = 128
+
+
 def cbba_repulsion(positions: FloatArray) -> FloatArray:
-    """``Σ_{j ≠ i} (x_i − x_j)/max(d_ij, 1)²`` over every peer ``(N, 2)``."""
-    return radial_pair_sum(positions, lambda d: np.maximum(d, 1.0) ** -2)
+    """``Σ_{j ≠ i} (x_i − x_j)/max(d_ij, 1)²`` over every peer ``(N, 2)``.
+
+    Dense NumPy up to :data:`REPULSION_DENSE_MAX` agents; above, the compiled all-pairs sum
+    (the same terms, ``max(d², 1)`` for ``max(d, 1)²``; equal to rounding).
+    """
+    x = np.asarray(positions, dtype=np.float64)
+    if len(x) <= REPULSION_DENSE_MAX:
+        return radial_pair_sum(x, lambda d: np.maximum(d, 1.0) ** -2)
+    return swarm_kernels.inverse_square_sum(np.ascontiguousarray(x[:, 0]), np.ascontiguousarray(x[:, 1]))
 
 
 class CbbaPolicy(BasePolicy):
@@ -203,6 +229,9 @@ class CbbaPolicy(BasePolicy):
 
     def __init__(self, context: PolicyContext, config: CbbaConfig | None = None) -> None:
         super().__init__(context, config)
+        # The last step's positions, slot targets, slots and distances (None above dense_max):
+        # the bid distribution and its entropy are built from them only when asked for.
+        self._last: tuple[FloatArray, FloatArray, FloatArray, FloatArray | None] | None = None
         self._bids: FloatArray | None = None
         self.assignment: IntArray | None = None
         #: The scenario's slot settings.
@@ -210,35 +239,51 @@ class CbbaPolicy(BasePolicy):
 
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
-        self._bids = None
+        self._last = self._bids = None
         self.assignment = None
 
     def behaviour_distribution(self) -> FloatArray | None:
-        """``(N, n_slots + 1)`` bid distribution ``[(1 − bid_pin)·softmax(−‖x − s_j‖), bid_pin]``."""
+        """``(N, n_slots + 1)`` bid distribution ``[(1 − bid_pin)·softmax(−‖x − s_j‖), bid_pin]``.
+
+        Built on the first call after a step: ``O(N · S)`` memory (0.8 GB at N = 10,000).
+        """
+        if self._bids is None and self._last is not None:
+            x, _, slots, dist = self._last
+            dist = slot_distances(x, slots) if dist is None else dist
+            pin = self.config.bid_pin
+            self._bids = np.concatenate([(1.0 - pin) * softmax(-dist, axis=1), np.full((len(x), 1), pin)], axis=1)
         return self._bids
+
+    def behaviour_entropy(self) -> FloatArray | None:
+        """``(N,)`` entropy (nats) of each agent's bid distribution, without building it (the metric's input)."""
+        if self._last is None:
+            return None
+        x, targets, slots, _ = self._last
+        count = len(slots) // len(targets)
+        return swarm_kernels.bid_entropy(x, slots, targets, count, float(self.slots.radius), float(self.config.bid_pin))
 
     def control_distribution(self) -> FloatArray | None:
         """``(N, 5)`` control distribution ``P`` over ``[N, S, E, W, pin]`` behind the last action."""
         return self._distribution
 
-    def _assign(self, view: JointView, dist: FloatArray) -> IntArray:
-        return auction_assign(-dist)
+    def _assign(self, view: JointView, slots: FloatArray, dist: FloatArray | None) -> IntArray:
+        """Slot per agent: the auction on ``dist`` ``(N, S)``, or without it (``None``) at swarm scale."""
+        return sparse_auction_assign(view.positions, slots) if dist is None else auction_assign(-dist)
 
     def _act(self, view: JointView) -> tuple[FloatArray, FloatArray]:
-        cfg, ctx, x = self.config, self.context, view.positions
+        cfg, ctx, x = self.config, self.context, np.ascontiguousarray(view.positions)
         points = self.goal_points(view)
-        slots, owner, offsets = slot_layout(consensus(points), ctx.n_agents, self.slots.radius)
-        dist = slot_distances(x, slots)
-        self.assignment = self._assign(view, dist)
+        targets = consensus(points)
+        slots, owner, offsets = slot_layout(targets, ctx.n_agents, self.slots.radius)
+        dist = slot_distances(x, slots) if len(x) <= cfg.dense_max else None
+        self.assignment = self._assign(view, slots, dist)
         goal = points[np.arange(len(x)), owner[self.assignment]] + offsets[self.assignment]
         u = (
             cfg.attraction * (goal - x)
             + cfg.repulsion * cbba_repulsion(x)
             + cfg.boundary * boundary_field(x, ctx.arena_size, cfg.boundary_margin)
         )
-        self._bids = np.concatenate(
-            [(1.0 - cfg.bid_pin) * softmax(-dist, axis=1), np.full((len(x), 1), cfg.bid_pin)], axis=1
-        )
+        self._last, self._bids = (x, np.ascontiguousarray(targets), slots, dist), None
         p = control_to_distribution(u, self.slots.pin)
         return distribution_to_action(p), p
 
@@ -276,11 +321,16 @@ class LocalCbbaPolicy(CbbaPolicy):
         super().reset(seed)
         self._held = None
 
-    def _assign(self, view: JointView, dist: FloatArray) -> IntArray:
+    def _assign(self, view: JointView, slots: FloatArray, dist: FloatArray | None) -> IntArray:
+        nbr, nbr_mask = sensed_neighbours(view)
+        if dist is None:  # swarm scale: the same auction on sparse lists
+            assignment, self._held = local_cbaa_assign(
+                view.positions, slots, self._held, nbr, nbr_mask, self.config.consensus_rounds
+            )
+            return assignment
         n, s = dist.shape
         agents = np.arange(n)
         bid = -dist  # benefit, higher is better
-        nbr, nbr_mask = sensed_neighbours(view)
         win_bid = np.full((n, s), -np.inf)  # agent i's belief of each slot's winning bid
         winner = np.full((n, s), n, dtype=np.intp)  # ... and of its winner (n: nobody)
         if self._held is not None and len(self._held) == n:

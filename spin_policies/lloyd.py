@@ -31,17 +31,27 @@ reaches its centroid instead of circling it at full thrust.
 
 Targets are read per agent; the density uses their consensus (the median of the
 agents' estimates, :func:`~spin_policies.targets.consensus`).
+
+**Swarm scale.** The lattice has ``64·N`` points, so the nearest-agent queries are the cost.
+From ``bucket_min`` agents on (256), each block of 8 × 8 lattice points compares only the
+agents that can be nearest to one of them (:func:`~spin_policies.swarm_kernels.lattice_owners`,
+compiled): the same owners as the KD-tree (ties to the lower agent index), hence the same
+centroids bit for bit; the density is evaluated on the lattice's axes
+(:func:`lattice_log_density`, the same bits as :func:`gaussian_log_density`).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from spin_policies import swarm_kernels
 from spin_policies.base import (
     BasePolicy,
     FloatArray,
@@ -54,6 +64,8 @@ from spin_policies.base import (
 from spin_policies.targets import consensus
 
 ActionMap = Literal["direction", "proportional"]
+#: Lattice points per side of the blocks that share one candidate set of agents.
+LATTICE_BLOCK = 8
 
 
 def _positive(name: str, value: float, allow_zero: bool = False) -> None:
@@ -78,6 +90,8 @@ class LloydConfig:
         multi_goal_sigma: Width of the Gaussian density around each MultiGoal goal.
         action_map: ``"direction"`` (the baselines' map, direction only) or
             ``"proportional"`` (direction entries scaled by ``‖u‖ / max_speed``).
+        bucket_min: From this many agents on, the lattice's nearest agents are found by
+            compiled block search instead of a KD-tree (the same owners, faster).
     """
 
     gain: float = 0.8
@@ -87,6 +101,7 @@ class LloydConfig:
     tracking_sigma: float = 8.0
     multi_goal_sigma: float = 6.0
     action_map: ActionMap = "direction"
+    bucket_min: int = 256
 
     def __post_init__(self) -> None:
         for name in ("gain", "max_speed", "tracking_sigma", "multi_goal_sigma"):
@@ -96,15 +111,26 @@ class LloydConfig:
             raise ValueError(f"LloydConfig.pin={self.pin!r} is invalid: expected a number in [0, 1)")
         if not isinstance(self.lattice, int) or isinstance(self.lattice, bool) or self.lattice < 2:
             raise ValueError(f"LloydConfig.lattice={self.lattice!r} is invalid: expected an integer >= 2")
+        if not isinstance(self.bucket_min, int) or isinstance(self.bucket_min, bool) or self.bucket_min < 1:
+            raise ValueError(f"LloydConfig.bucket_min={self.bucket_min!r} is invalid: expected an integer >= 1")
         if self.action_map not in ("direction", "proportional"):
             raise ValueError(
                 f"LloydConfig.action_map={self.action_map!r} is invalid: expected 'direction' or 'proportional'"
             )
 
 
+def lattice_axis(arena_size: float, lattice: int) -> FloatArray:
+    """Cell-centre coordinates ``(lattice,)`` along one side of ``[0, L]``."""
+    return np.asarray((np.arange(lattice) + 0.5) * (arena_size / lattice), dtype=np.float64)
+
+
 def lattice_points(arena_size: float, lattice: int) -> FloatArray:
-    """Centres of a ``lattice × lattice`` grid of cells over ``[0, L]²``: ``(lattice², 2)``."""
-    axis = (np.arange(lattice) + 0.5) * (arena_size / lattice)
+    """Centres of a ``lattice × lattice`` grid of cells over ``[0, L]²``: ``(lattice², 2)``, point ``ix·lattice + iy``."""
+    return _grid(lattice_axis(arena_size, lattice))
+
+
+def _grid(axis: FloatArray) -> FloatArray:
+    """The points ``axis × axis`` ``(G², 2)``, point ``ix·G + iy``."""
     return np.stack(np.meshgrid(axis, axis, indexing="ij"), axis=-1).reshape(-1, 2)
 
 
@@ -119,8 +145,15 @@ def voronoi_centroids(positions: FloatArray, points: FloatArray, log_density: Fl
     Returns:
         centroids: ``(N, 2)``; an agent whose cell holds no point keeps its position.
     """
-    n = len(positions)
     _, owner = cKDTree(positions).query(points, k=1)
+    return centroids_of_cells(positions, points, np.asarray(owner, dtype=np.intp), log_density)
+
+
+def centroids_of_cells(
+    positions: FloatArray, points: FloatArray, owner: NDArray[np.intp], log_density: FloatArray | None = None
+) -> FloatArray:
+    """:func:`voronoi_centroids` from the nearest agent ``owner`` ``(Q,)`` of every point."""
+    n = len(positions)
     if log_density is None:
         w = np.ones(len(points))
     else:
@@ -145,6 +178,25 @@ def gaussian_log_density(points: FloatArray, centres: FloatArray, sigma: float) 
     return top + np.log(np.exp(z - top[:, None]).sum(axis=1))
 
 
+def lattice_log_density(axis: FloatArray, centres: FloatArray, sigma: float) -> FloatArray:
+    """:func:`gaussian_log_density` on the points of the lattice ``axis × axis`` (:func:`lattice_points`), ``(G²,)``.
+
+    The squared distances are sums of per-axis squares, so the ``(G², M, 2)`` differences
+    are never built; every number is computed as there (the same bits; with eight centres or
+    more, NumPy's pairwise sum is that function's own, so it is called).
+    """
+    if len(centres) >= 8:  # NumPy sums eight or more numbers pairwise: take its own route
+        return gaussian_log_density(_grid(axis), centres, sigma)
+    scale = 2.0 * sigma**2
+    z = []
+    for cx, cy in centres:  # one (G²,) array per centre: a reduction over a short last axis is slow
+        dx, dy = axis - cx, axis - cy
+        z.append((-(dx[:, None] * dx[:, None] + dy[None, :] * dy[None, :])).ravel() / scale)
+    top = functools.reduce(np.maximum, z)
+    # Summed left to right, as NumPy sums a row of fewer than eight numbers.
+    return top + np.log(functools.reduce(np.add, [np.exp(zm - top) for zm in z]))
+
+
 class LloydPolicy(BasePolicy):
     """Lloyd coverage control, with a target-concentrated density where targets are to be reached.
 
@@ -160,7 +212,9 @@ class LloydPolicy(BasePolicy):
     def __init__(self, context: PolicyContext, config: LloydConfig | None = None) -> None:
         super().__init__(context, config)
         side = max(self.config.lattice, math.ceil(8 * math.sqrt(context.n_agents)))
+        self._axis = lattice_axis(context.arena_size, side)
         self._points = lattice_points(context.arena_size, side)
+        self._blocks = context.n_agents >= self.config.bucket_min
         self.centroids: FloatArray | None = None
         # Anchors of a coverage task: uniform density; points to reach: a Gaussian of width σ.
         uniform = self.task.target_kind == "anchor"
@@ -172,11 +226,20 @@ class LloydPolicy(BasePolicy):
         """The log-density on the lattice ``(Q,)``; ``None`` (uniform) for a coverage task."""
         if self.sigma is None:
             return None
-        return gaussian_log_density(self._points, consensus(self.goal_points(view)), self.sigma)
+        centres = consensus(self.goal_points(view))
+        if self._blocks:
+            return lattice_log_density(self._axis, centres, self.sigma)
+        return gaussian_log_density(self._points, centres, self.sigma)
 
     def _act(self, view: JointView) -> tuple[FloatArray, FloatArray]:
         cfg, x = self.config, view.positions
-        self.centroids = voronoi_centroids(x, self._points, self.log_density(view))
+        if self._blocks:
+            owner = swarm_kernels.lattice_owners(
+                np.ascontiguousarray(x[:, 0]), np.ascontiguousarray(x[:, 1]), self._axis, LATTICE_BLOCK
+            )
+            self.centroids = centroids_of_cells(x, self._points, owner, self.log_density(view))
+        else:
+            self.centroids = voronoi_centroids(x, self._points, self.log_density(view))
         u = cfg.gain * (self.centroids - x)
         speed = np.sqrt(np.einsum("ij,ij->i", u, u))
         u *= np.minimum(1.0, cfg.max_speed / np.maximum(speed, 1e-12))[:, None]

@@ -13,6 +13,7 @@ from typing import Any
 
 import pytest
 
+from leaderboard.safety import SAFETY_METRICS
 from leaderboard.tables import (
     diagnostics_table,
     robustness_table,
@@ -81,7 +82,8 @@ def test_table1_delta_and_std_columns_are_population_std() -> None:
         for metric, (mean, h) in TABLE1_SPREAD.items():
             assert row[f"{metric}_mean"] == pytest.approx(mean)
             assert row[f"{metric}_std"] == pytest.approx(h, rel=1e-12)
-        assert {k for k in row if k.endswith("_std")} == {f"{m}_std" for m in TABLE1_SPREAD}
+        # The safety columns (leaderboard.safety) have a spread too.
+        assert {k for k in row if k.endswith("_std")} == {f"{m}_std" for m in (*TABLE1_SPREAD, *SAFETY_METRICS)}
 
 
 def test_stress_table_pm_cells_and_std_columns_are_population_std() -> None:

@@ -46,7 +46,10 @@ def test_rllib_ppo_with_one_shared_policy():
     from ray.tune.registry import register_env
 
     register_env("spin_tracking", lambda cfg: ParallelPettingZooEnv(spin_envs.make("tracking", **cfg)))
-    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    # A Ray that another test started is reused, and left running.
+    started_here = not ray.is_initialized()
+    if started_here:
+        ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
     try:
         config = (
             PPOConfig()
@@ -62,7 +65,8 @@ def test_rllib_ppo_with_one_shared_policy():
         after = algo.get_module("shared").get_state()
         algo.stop()
     finally:
-        ray.shutdown()
+        if started_here:
+            ray.shutdown()
     runners = result["env_runners"]
     assert runners["num_env_steps_sampled_lifetime"] == 200
     # One module serves all four agents: 4 x 200 agent steps, 8 episodes of 25 steps.
