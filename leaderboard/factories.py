@@ -170,6 +170,14 @@ def check_actions(actions: Any, agents: Sequence[str], who: str) -> NDArray[np.f
         missing = [a for a in agents if a not in actions][:5]
         unknown = sorted(map(str, set(actions) - set(agents)))[:5]
         raise PolicyError(f"policy {who!r} returned actions for the wrong agents: missing {missing}, unknown {unknown}")
+    try:  # the common case in one conversion; anything unusual goes through the per-agent checks below
+        fast = np.array([actions[a] for a in agents])
+    except (TypeError, ValueError):
+        fast = None
+    if fast is not None and fast.dtype.kind in "fiu" and fast.shape == (len(agents), 5):
+        fast = fast.astype(np.float64)
+        if np.isfinite(fast).all() and fast.min() >= -ACTION_TOL and fast.max() <= 1 + ACTION_TOL:
+            return fast
     rows = []
     for agent in agents:
         try:
