@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from typing import Literal
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 from scipy.signal import fftconvolve
@@ -58,19 +59,29 @@ def _pair_sum(x: FloatArray, radius: float, length: float, near: float | None) -
 
 
 def repulsion_dense(x: FloatArray, length: float) -> FloatArray:
-    """All pairs, exact: ``(N, 2)``.
+    """All pairs, exact: ``(N, 2)``."""
+    return _all_pairs(np.ascontiguousarray(x, dtype=np.float64), float(length))
 
-    One ``(N, N)`` array per coordinate: broadcasting ``(N, 1, 2) − (1, N, 2)`` runs numpy's
-    inner loop over the length-2 axis and costs up to twice as much.
+
+@numba.njit(cache=True, nogil=True)
+def _all_pairs(x: FloatArray, length: float) -> FloatArray:  # pragma: no cover - compiled
+    """``rep_i = Σ_{j≠i} (x_i − x_j)·w_ij`` over the pairs ``i < j``, each weight computed once.
+
+    Compiled: at N = 10 the numpy form's per-call overhead is the whole cost, at N = 1,000
+    its ``(N, N)`` temporaries are; each row is summed in index order.
     """
-    dx = x[:, 0:1] - x[:, 0]  # (N, N): x_i − x_j
-    dy = x[:, 1:2] - x[:, 1]
-    d = np.sqrt(dx * dx + dy * dy)
-    w = np.exp(d / -length) / np.maximum(d, 1.0)
-    np.fill_diagonal(w, 0.0)
-    out = np.empty((len(x), 2))
-    out[:, 0] = (w * dx).sum(axis=1)
-    out[:, 1] = (w * dy).sum(axis=1)
+    n = len(x)
+    out = np.zeros((n, 2))
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = x[i, 0] - x[j, 0]
+            dy = x[i, 1] - x[j, 1]
+            d = math.sqrt(dx * dx + dy * dy)
+            w = math.exp(d / -length) / max(d, 1.0)
+            out[i, 0] += w * dx
+            out[i, 1] += w * dy
+            out[j, 0] -= w * dx
+            out[j, 1] -= w * dy
     return out
 
 

@@ -13,10 +13,12 @@ weight sets ship with the package:
 from __future__ import annotations
 
 import io
+import math
 from dataclasses import dataclass
 from importlib import resources
 from typing import Literal
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -109,15 +111,53 @@ class Mapper:
         Returns:
             (N, 5) or (5,) probabilities in the order ``[N, S, E, W, pin]``, rows summing to 1.
         """
-        z = self.logits(signal)
-        z = np.exp(z - z.max(axis=-1, keepdims=True))
-        return z / z.sum(axis=-1, keepdims=True)
+        s = np.asarray(signal, dtype=np.float64)
+        if s.shape[-1:] != (2,) or s.ndim > 2:
+            raise ValueError(f"signal must have shape (N, 2) or (2,), got {s.shape}")
+        probs = _forward(np.ascontiguousarray(s.reshape(-1, 2)), self.W1, self.b1, self.W2, self.b2)
+        return probs if s.ndim == 2 else probs[0]
 
     def to_npz_bytes(self) -> bytes:
         """The weights as an ``.npz`` archive with keys ``W1, b1, W2, b2``."""
         buf = io.BytesIO()
         np.savez(buf, W1=self.W1, b1=self.b1, W2=self.W2, b2=self.b2)
         return buf.getvalue()
+
+
+@numba.njit(cache=True, nogil=True)
+def _forward(
+    s: NDArray[np.float64],
+    w1: NDArray[np.float64],
+    b1: NDArray[np.float64],
+    w2: NDArray[np.float64],
+    b2: NDArray[np.float64],
+) -> NDArray[np.float64]:  # pragma: no cover - compiled
+    """``softmax(W2 @ relu(W1 @ s + b1) + b2)`` per row of ``s`` ``(N, 2)`` → ``(N, 5)``.
+
+    Compiled: SPIN calls it every step on a few rows, where ten array operations cost more
+    than the arithmetic. Sums run in index order, biases added last; the softmax subtracts the row's maximum.
+    """
+    n, hidden, outs = len(s), len(b1), len(b2)
+    out = np.empty((n, outs))
+    h = np.empty(hidden)
+    for i in range(n):
+        for j in range(hidden):
+            h[j] = max(w1[j, 0] * s[i, 0] + w1[j, 1] * s[i, 1] + b1[j], 0.0)
+        top = -np.inf
+        for k in range(outs):
+            z = 0.0
+            for j in range(hidden):
+                z += w2[k, j] * h[j]
+            z += b2[k]
+            out[i, k] = z
+            top = max(top, z)
+        total = 0.0
+        for k in range(outs):
+            out[i, k] = math.exp(out[i, k] - top)
+            total += out[i, k]
+        for k in range(outs):
+            out[i, k] /= total
+    return out
 
 
 def load_mapper(name: MapperName = "paper") -> Mapper:

@@ -24,8 +24,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from spin_policies import tensor
-from spin_policies.base import BasePolicy, FloatArray, JointView, control_to_distribution, direction_weights
+from spin_policies import spin_kernels, tensor
+from spin_policies.base import BasePolicy, FloatArray, JointView, control_to_distribution
 from spin_policies.fields import Method, repulsion
 from spin_policies.mapper import load_mapper
 from spin_policies.targets import assign_goals
@@ -186,17 +186,9 @@ def reweight(amplitudes: CArray, nu: FloatArray, gamma: float, dt: float) -> CAr
     Returns:
         ``(N, 5)`` unit-norm amplitudes (uniform where the norm fell below 1e−8).
     """
-    mu = (amplitudes * amplitudes.conj()).real
-    ratio = np.minimum(np.sqrt(nu / np.maximum(mu, 1e-8)), gamma)
-    a = amplitudes * np.exp((ratio - 1.0) * dt)
-    norm = np.sqrt((a * a.conj()).real.sum(axis=1, keepdims=True))  # (N, 1)
-    dead = norm[:, 0] < 1e-8
-    if dead.any():
-        a = a / np.where(norm < 1e-8, 1.0, norm)
-        a[dead] = 1.0 / np.sqrt(5.0)
-    else:
-        a /= norm
-    return a
+    return spin_kernels.reweight(
+        np.ascontiguousarray(amplitudes, dtype=np.complex128), np.ascontiguousarray(nu, dtype=np.float64), gamma, dt
+    )
 
 
 def density_coherence(rho: CArray) -> FloatArray:
@@ -206,8 +198,7 @@ def density_coherence(rho: CArray) -> FloatArray:
 
 def product_coherence(amplitudes: CArray) -> FloatArray:
     """:func:`density_coherence` of ``|a⟩⟨a|`` without forming it: ``(Σ|a_s|)² − Σ|a_s|²`` ``(N,)``."""
-    r = np.abs(amplitudes)
-    return r.sum(axis=1) ** 2 - (r * r).sum(axis=1)
+    return spin_kernels.product_coherence(np.ascontiguousarray(amplitudes, dtype=np.complex128))
 
 
 class SpinPolicy(BasePolicy):
@@ -343,11 +334,9 @@ class SpinPolicy(BasePolicy):
         cfg = self.config
         coverage = self._kind == "anchor"
         s = self.signal(view)
-        s_norm = np.hypot(s[:, 0], s[:, 1])  # (N,), shared by stages 3 and 9
-        s_dir = direction_weights(s) if coverage else None  # (N, 4), shared by stages 3 and 8
         nu = self.mapper(s)
-        if s_dir is not None and cfg.coverage_modulation:
-            nu = self._coverage_modulation(nu, s_dir, s_norm)
+        if coverage and cfg.coverage_modulation:
+            nu = spin_kernels.coverage_modulation(nu, s)
         if cfg.reweighting == "bounded":
             a = reweight(self._amplitudes, nu, cfg.gamma, cfg.dt)
         else:  # the target measure's own amplitudes, renormalised
@@ -363,82 +352,8 @@ class SpinPolicy(BasePolicy):
         self._amplitudes = a
         p = (a * a.conj()).real
         behaviour = p / p.sum(axis=1, keepdims=True)
-        if s_dir is not None and coherence is not None and cfg.post_modulation:
+        if coherence is not None and cfg.post_modulation:
             # Without stages 5-7 there is no interaction graph: no agent has neighbours.
             degree = self._step_degree(view.positions) if cfg.tensor_layer else np.zeros(len(p), np.intp)
-            p = self._coverage_post_modulation(p, coherence, degree, s_dir)
-        return self._action(p, s, s_norm), behaviour
-
-    @staticmethod
-    def _coverage_modulation(nu: FloatArray, s_dir: FloatArray, s_norm: FloatArray) -> FloatArray:
-        """Stage 3: blend the mapper's cardinals with the signal direction; bounded pin.
-
-        Args:
-            nu: ``(N, 5)`` mapper output.
-            s_dir: ``(N, 4)`` ``dir(s)`` of the signal.
-            s_norm: ``(N,)`` ``‖s‖``.
-
-        Returns:
-            ``(N, 5)`` ``[(1 − pin)·(0.25·normalise(ν[:4]) + 0.75·dir(s)), pin]``.
-        """
-        card = nu[:, :4] / np.maximum(nu[:, :4].sum(axis=1, keepdims=True), 1e-12)
-        pin = np.minimum(np.maximum(0.07 + 0.10 * np.exp(s_norm / -10.0), 0.07), 0.17)
-        out = np.empty_like(nu)
-        out[:, :4] = (1.0 - pin)[:, None] * (0.25 * card + 0.75 * s_dir)
-        out[:, 4] = pin
-        return out
-
-    @staticmethod
-    def _coverage_post_modulation(
-        p: FloatArray, coherence: FloatArray, degree: NDArray[np.intp], s_dir: FloatArray
-    ) -> FloatArray:
-        """Stage 8: coherence- and crowding-driven blend towards the signal direction.
-
-        The cardinal part of ``P`` is normalised, blended with ``dir(s)``, and re-joined
-        with the damped pin as ``[(1 − pin)·cardinal, pin]`` (the form that reproduces
-        the prototype's recorded actions).
-
-        Args:
-            p: ``(N, 5)`` ``|a|²``.
-            coherence: ``(N,)`` ``Σ_{s≠t} |ρ_st|`` of each agent's reconciled density.
-            degree: ``(N,)`` degrees in the interaction graph.
-            s_dir: ``(N, 4)`` ``dir(s)`` of the signal.
-
-        Returns:
-            ``(N, 5)`` the modulated behaviour weights.
-        """
-        coh = coherence / 20.0
-        crowd = 1.0 - np.exp(degree / -2.0)
-        blend = np.minimum(np.maximum(0.24 + 0.34 * coh + 0.22 * crowd, 0.24), 0.82)[:, None]
-        card = p[:, :4] / np.maximum(p[:, :4].sum(axis=1, keepdims=True), 1e-12)
-        pin = p[:, 4] * (1.0 - np.minimum(np.maximum(0.08 + 0.24 * coh + 0.22 * crowd, 0.0), 0.65))
-        out = np.empty_like(p)
-        out[:, :4] = (1.0 - pin)[:, None] * ((1.0 - blend) * card + blend * s_dir)
-        out[:, 4] = pin
-        return out
-
-    def _action(self, p: FloatArray, s: FloatArray, s_norm: FloatArray) -> FloatArray:
-        """Stage 9: ``P`` and the signal direction → env action ``[hold, left, right, down, up]``.
-
-        Args:
-            p: ``(N, 5)`` behaviour weights over ``[N, S, E, W, pin]``.
-            s: ``(N, 2)`` signal.
-            s_norm: ``(N,)`` ``‖s‖``.
-
-        Returns:
-            ``(N, 5)`` actions in ``[0, 1]``.
-        """
-        p = np.maximum(p, 1e-6)
-        p /= p.sum(axis=1, keepdims=True)
-        # s / inf = 0: a signal shorter than 1e-8 has no direction.
-        d = s / np.where(s_norm > 1e-8, s_norm, np.inf)[:, None]
-        mix = self.gains.mix
-        # Columns [E − W, N − S] of P against [d_x, d_y].
-        move = mix * (p[:, 2::-2] - p[:, 3::-2]) + (1.0 - mix) * d
-        conf = 0.25 + 0.55 * p[:, :4].max(axis=1) + 0.20 * np.minimum(s_norm / 40.0, 1.0)
-        move = np.tanh(move) * np.minimum(np.maximum(conf, 0.2), 0.95)[:, None]
-        action = np.empty_like(p)
-        action[:, 0] = p[:, 4]
-        action[:, 1::2] = np.maximum(-move, 0.0)  # left, down
-        action[:, 2::2] = np.maximum(move, 0.0)  # right, up
-        return action
+            p = spin_kernels.coverage_post_modulation(p, coherence, degree, s)
+        return spin_kernels.action_map(p, s, self.gains.mix), behaviour

@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
@@ -173,9 +174,42 @@ def ring_slots_multigoal(positions: FloatArray, goals: FloatArray, radius: float
     x, g = _check_inputs(positions, goals, "goals")
     if not math.isfinite(radius) or radius < 0:
         raise ValueError(f"radius={radius!r} is invalid: expected a finite number >= 0")
-    nearest, rank, count = nearest_goal_ranks(x, consensus(g))
-    angle = 2.0 * np.pi * rank / count
-    return _own_estimate(g, nearest) + radius * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    own = g if g.ndim == 3 else np.broadcast_to(g, (len(x), *g.shape))
+    return _ring_slots(np.ascontiguousarray(x), np.ascontiguousarray(consensus(g)), own, float(radius))
+
+
+@numba.njit(cache=True, nogil=True)
+def _ring_slots(x: FloatArray, centres: FloatArray, own: FloatArray, radius: float) -> FloatArray:  # pragma: no cover
+    """:func:`nearest_goal_ranks` and the slots in one pass over the agents (compiled: at
+    N = 10 the array form's dozen calls cost more than the work).
+
+    Args:
+        x: ``(N, 2)`` positions.
+        centres: ``(M, 2)`` consensus goals: nearest (ties to the lower index) and ranks.
+        own: ``(N, M, 2)`` each agent's estimate of every goal: its slot's centre.
+        radius: Ring radius.
+    """
+    n, m = len(x), len(centres)
+    nearest = np.empty(n, dtype=np.intp)
+    rank = np.empty(n, dtype=np.intp)
+    count = np.zeros(m, dtype=np.intp)
+    for i in range(n):
+        best, best_d2 = 0, np.inf
+        for g in range(m):
+            dx, dy = x[i, 0] - centres[g, 0], x[i, 1] - centres[g, 1]
+            d2 = dx * dx + dy * dy
+            if d2 < best_d2:
+                best, best_d2 = g, d2
+        nearest[i] = best
+        rank[i] = count[best]  # agents of one goal are ranked in index order
+        count[best] += 1
+    out = np.empty((n, 2))
+    for i in range(n):
+        g = nearest[i]
+        angle = 2.0 * np.pi * rank[i] / count[g]
+        out[i, 0] = own[i, g, 0] + radius * math.cos(angle)
+        out[i, 1] = own[i, g, 1] + radius * math.sin(angle)
+    return out
 
 
 def tracking_ring(target: FloatArray, n: int, radius: float) -> FloatArray:
