@@ -23,6 +23,7 @@ import numpy as np
 
 from leaderboard import metrics as M
 from leaderboard._io import atomic_write_text, folder_lock
+from leaderboard.arena import arena_flags, arena_size_for
 from leaderboard.evaluate import EpisodeSpec
 from leaderboard.parallel import run_sweep
 from leaderboard.scenarios import ordered_scenarios, resolve, scenario_label
@@ -77,12 +78,15 @@ class AblationConfig:
 
     Attributes:
         scenarios: Scenario names.
-        n_agents: Swarm sizes (all in the default 100 × 100 arena).
+        n_agents: Swarm sizes.
         seeds: Episode seeds.
         steps: Horizon ``T``.
         variants: Variant labels (:data:`VARIANTS`); the full pipeline is always included.
         interference_seeds: Seeds of the interference row where fewer are affordable (its
             clique contraction costs ~50× the closed form at N = 100); ``None``: ``seeds``.
+        density: How the arena grows with ``N`` (:mod:`leaderboard.arena`; ``"fixed"``: the
+            default 100 × 100 arena at every N).
+        arena_size: One arena side for every ``N`` instead (``None``: from ``density``).
     """
 
     scenarios: tuple[str, ...] = ALL_SCENARIOS
@@ -91,6 +95,8 @@ class AblationConfig:
     steps: int = 120
     variants: tuple[str, ...] = tuple(v.label for v in VARIANTS)
     interference_seeds: tuple[int, ...] | None = None
+    density: str = "fixed"
+    arena_size: float | None = None
 
     def __post_init__(self) -> None:
         unknown = [v for v in self.variants if v not in _BY_LABEL]
@@ -127,6 +133,7 @@ def ablation_plan(cfg: AblationConfig) -> list[EpisodeSpec]:
                     coupling=variant.coupling,
                     variant=f"ablation={label}",
                     policy_options=options,
+                    arena_size=arena_size_for(scenario, int(n), cfg.density, cfg.arena_size),
                 )
             )
     return specs
@@ -257,6 +264,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--variants", nargs="+", choices=[v.label for v in VARIANTS], metavar="V", help="variant labels (default: all)"
     )
+    arena_flags(p)
     p.add_argument("--out", type=Path, default=Path("results/ablation"), help="output folder")
     p.add_argument("--workers", type=int, default=1, help="worker processes (default: 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -284,6 +292,8 @@ def config_from_args(args: argparse.Namespace) -> AblationConfig:
         changes["steps"] = args.steps
     if args.variants:
         changes["variants"] = tuple(args.variants)
+    if args.density or args.arena_size is not None:
+        changes["density"], changes["arena_size"] = args.density or "fixed", args.arena_size
     return replace(cfg, **changes)
 
 

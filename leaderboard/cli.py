@@ -32,8 +32,9 @@ from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
-from leaderboard import ablation, cli_tools, figures, stats_report, tables  # noqa: E402
+from leaderboard import ablation, cli_tools, figures, stats_report, swarm, tables  # noqa: E402
 from leaderboard._io import FolderInUse, atomic_write_text, folder_lock  # noqa: E402
+from leaderboard.arena import arena_flags  # noqa: E402
 from leaderboard.factories import is_third_party, validate_policy_name  # noqa: E402
 from leaderboard.parallel import DEFAULT_EPISODE_TIMEOUT, SweepResult, run_sweep  # noqa: E402
 from leaderboard.site import write_manifest  # noqa: E402
@@ -194,6 +195,7 @@ def _add_sweep_flags(p: argparse.ArgumentParser, study: str) -> None:
         "an .npz file in the same layout (docs/leaderboard.md); seeds are then trial indices (default: all of them), "
         "the scenarios and the horizon those of the set; writes starts_comparison.md/.csv beside the recorder's finals",
     )
+    arena_flags(g, "paper with --preset swarm, else fixed" if study == "scaling" else "fixed")
 
 
 def _add_run_flags(p: argparse.ArgumentParser, study: str) -> None:
@@ -294,6 +296,8 @@ def build_parser() -> argparse.ArgumentParser:
             )
         else:
             _add_sweep_flags(p, name)
+        if name == "scaling":
+            swarm.add_arguments(p)
         _add_run_flags(p, name)
     parser.epilog = (
         (parser.epilog or "")
@@ -347,6 +351,8 @@ def _config(args: argparse.Namespace) -> Any:
         mapper=args.mapper,
         mappo_checkpoints=args.mappo_checkpoints,
         starts=args.starts,
+        density=args.density or d.density,
+        arena_size=args.arena_size,
     )
 
 
@@ -526,6 +532,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return cli_tools.main(args, argv)
     if args.study in _OWN_MODULES:
         return _OWN_MODULES[args.study].main(args, argv)
+    if args.study == "scaling" and args.preset == "swarm":
+        return swarm.main(args, argv)
     out = args.out or Path("results") / args.study
     try:
         with folder_lock(out):

@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from leaderboard.arena import arena_flags
 from leaderboard.factories import validate_policy_name
 from leaderboard.latency import DEFAULT_SCENARIOS, LatencyConfig, markdown, run_latency
 from leaderboard.site import build_site, write_manifest
@@ -116,13 +117,7 @@ def add_arguments(name: str, p: argparse.ArgumentParser) -> None:
             help="leading steps per episode not timed (default: 10)",
         )
         p.add_argument("--first-seed", type=int, default=0, metavar="S", help="seed of the first trial (default: 0)")
-        p.add_argument(
-            "--arena-size",
-            type=_checked(_positive_float),
-            metavar="L",
-            help="arena side for every env, for N beyond the default arena's ~290 agents "
-            "(e.g. --n 1000 --arena-size 320; default: the scenario's)",
-        )
+        arena_flags(p)
         p.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: results/latency)")
         p.add_argument("--no-figures", action="store_true", help="write the tables only")
         return
@@ -154,6 +149,7 @@ def add_arguments(name: str, p: argparse.ArgumentParser) -> None:
         help="coverage of the intervals (default: 0.95)",
     )
     p.add_argument("--workers", type=_at_least(1), default=1, metavar="W", help="local worker processes (default: 1)")
+    arena_flags(p)
     p.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: results/verify)")
 
 
@@ -174,6 +170,7 @@ def _latency(args: argparse.Namespace, argv: Sequence[str]) -> int:
         warmup=args.warmup,
         first_seed=args.first_seed,
         arena_size=args.arena_size,
+        density=args.density or "fixed",
     )
     out = args.out or Path("results") / "latency"
     start = time.perf_counter()
@@ -200,6 +197,8 @@ def _verify(args: argparse.Namespace, argv: Sequence[str]) -> int:
         public_seeds=tuple(range(args.public_seeds)),
         fresh=args.seeds,
         confidence=args.confidence,
+        density=args.density or "fixed",
+        arena_size=args.arena_size,
     )
     out = args.out or Path("results") / "verify"
     report = (lambda text: None) if args.no_progress else (lambda text: print(text, file=sys.stderr))

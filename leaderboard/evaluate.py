@@ -60,6 +60,7 @@ from numpy.typing import NDArray
 import spin_envs
 from leaderboard import metrics as M
 from leaderboard import safety
+from leaderboard.arena import default_arena_size
 from leaderboard.factories import PolicyError, build_policy, check_actions, is_third_party, policy_fingerprint
 from leaderboard.host import Deadline, RemotePolicy, host_for
 from leaderboard.records import RECORD_METRICS, record_problem  # re-exported: the evaluator's contract
@@ -101,6 +102,8 @@ class EpisodeSpec:
         env_options: Config overrides for the env, as sorted ``(name, value)``.
         start: A recorded start to replay (:mod:`leaderboard.starts`) instead of the seeded
             one; ``seed`` is then its trial index and still seeds the policy and the stress.
+        arena_size: The arena side ``L`` (:mod:`leaderboard.arena`); ``None``: the one in
+            ``env_options``, else the scenario's default. Part of the key, always as a number.
     """
 
     scenario: str
@@ -115,6 +118,7 @@ class EpisodeSpec:
     policy_options: tuple[tuple[str, Any], ...] = ()
     env_options: tuple[tuple[str, Any], ...] = ()
     start: RecordedStart | None = None
+    arena_size: float | None = None
 
     def __post_init__(self) -> None:
         # Env overrides change the episode, so they must be part of its identity in the store.
@@ -142,17 +146,28 @@ class EpisodeSpec:
             "coupling": self.coupling,
             "variant": self.variant,
             "starts": None if self.start is None else self.start.source,
+            "arena_size": self.arena(),
         }
+
+    def arena(self) -> float:
+        """The arena side this episode runs in."""
+        if self.arena_size is not None:
+            return float(self.arena_size)
+        options = dict(self.env_options)
+        return float(options["arena_size"]) if "arena_size" in options else default_arena_size(self.scenario)
 
     def make_env(self) -> Any:
         """The (possibly stress-wrapped) parallel env of this episode."""
+        options = dict(self.env_options)
+        if self.arena_size is not None:
+            options["arena_size"] = float(self.arena_size)
         return spin_envs.make(
             self.scenario,
             noise_sigma=self.noise_sigma,
             dropout_rate=self.dropout_rate,
             n_agents=self.n_agents,
             max_cycles=self.steps,
-            **dict(self.env_options),
+            **options,
         )
 
 
@@ -166,6 +181,9 @@ class Rollout:
         entropies: ``(T,)`` mean policy entropy over agents at each step (nats).
         act_seconds: ``(T,)`` wall time of each ``policy.act`` call.
         env_seconds: ``(T,)`` wall time of each ``env.step`` call.
+        act_cpu_seconds: ``(T,)`` CPU time of the process during each ``policy.act`` call
+            (robust to other load on the machine; ``None``: not measured).
+        env_cpu_seconds: ``(T,)`` CPU time of each ``env.step`` call.
     """
 
     positions: NDArray[np.float64]
@@ -173,10 +191,23 @@ class Rollout:
     entropies: NDArray[np.float64]
     act_seconds: NDArray[np.float64] = field(repr=False)
     env_seconds: NDArray[np.float64] = field(repr=False)
+    act_cpu_seconds: NDArray[np.float64] | None = field(default=None, repr=False)
+    env_cpu_seconds: NDArray[np.float64] | None = field(default=None, repr=False)
 
 
 def _step_entropy(policy: Any, actions: NDArray[np.float64], who: str) -> float:
-    """Mean over agents of the entropy of the behaviour distribution, else of the normalised action."""
+    """Mean over agents of the entropy of the behaviour distribution, else of the normalised action.
+
+    A policy that offers ``behaviour_entropy()`` (``(N,)`` nats, e.g. CBBA's over thousands of
+    slots) is asked that instead, so that no ``(N, K)`` distribution is built.
+    """
+    entropy = getattr(policy, "behaviour_entropy", None)
+    values = entropy() if callable(entropy) else None
+    if values is not None:
+        values = np.asarray(values, dtype=np.float64)
+        if values.shape != (actions.shape[0],) or not np.all(np.isfinite(values)) or values.min() < 0:
+            raise PolicyError(f"policy {who!r}: behaviour_entropy() must return N finite values >= 0")
+        return float(values.mean())
     getter = getattr(policy, "behaviour_distribution", None)
     dist = getter() if callable(getter) else None
     if dist is None:
@@ -218,20 +249,23 @@ def rollout(
     agents = list(base.possible_agents)
     positions, targets = [base.positions], [base.targets]
     entropies, act_s, env_s = np.zeros(horizon), np.zeros(horizon), np.zeros(horizon)
+    act_cpu, env_cpu = np.zeros(horizon), np.zeros(horizon)
     for t in range(horizon):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         actions = policy.act(obs)
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
+        act_cpu[t] = c1 - c0
         array = check_actions(actions, agents, who)
         entropies[t] = _step_entropy(policy, array, who)
-        t2 = time.perf_counter()
+        c2, t2 = time.process_time(), time.perf_counter()
         obs, _, _, truncations, _ = env.step(actions)
         env_s[t], act_s[t] = time.perf_counter() - t2, t1 - t0
+        env_cpu[t] = time.process_time() - c2
         positions.append(base.positions)
         targets.append(base.targets)
         if t + 1 < horizon and truncations and all(truncations.values()):
             raise ValueError(f"the env truncated after {t + 1} steps, before steps={horizon}")
-    return Rollout(np.stack(positions), np.stack(targets), entropies, act_s, env_s)
+    return Rollout(np.stack(positions), np.stack(targets), entropies, act_s, env_s, act_cpu, env_cpu)
 
 
 def score(
@@ -306,6 +340,17 @@ def _timing(run: Rollout, wall: float) -> dict[str, float]:
         "loop_s": float(run.act_seconds.sum() + run.env_seconds.sum()),
         "controller_step_s": float(run.act_seconds.mean()) if run.act_seconds.size else 0.0,
         "env_step_s": float(run.env_seconds.mean()) if run.env_seconds.size else 0.0,
+    } | _cpu_timing(run)
+
+
+def _cpu_timing(run: Rollout) -> dict[str, float]:
+    """CPU-time twins of the wall-clock timings (``*_cpu_s``), where they were measured."""
+    if run.act_cpu_seconds is None or run.env_cpu_seconds is None or not run.act_cpu_seconds.size:
+        return {}
+    return {
+        "loop_cpu_s": float(run.act_cpu_seconds.sum() + run.env_cpu_seconds.sum()),
+        "controller_step_cpu_s": float(run.act_cpu_seconds.mean()),
+        "env_step_cpu_s": float(run.env_cpu_seconds.mean()),
     }
 
 

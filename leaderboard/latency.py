@@ -47,6 +47,7 @@ import numpy as np
 
 import spin_envs
 from leaderboard._io import atomic_write_text
+from leaderboard.arena import arena_size_for
 from leaderboard.evaluate import provenance
 from leaderboard.factories import build_policy, display_name, is_third_party
 from leaderboard.figures import _colours  # the same colour per method as every other figure
@@ -79,7 +80,9 @@ class LatencyConfig:
         steps: Steps per episode.
         warmup: Leading steps of each episode left out of the timings.
         first_seed: Seed of the first trial (trial ``i`` uses ``first_seed + i``).
-        arena_size: Arena side ``L`` for every env; ``None``: each scenario's default.
+        arena_size: Arena side ``L`` for every env; ``None``: from ``density``.
+        density: ``"fixed"`` (each scenario's default arena) or ``"paper"`` (``L = 100·√(N/10)``,
+            :mod:`leaderboard.arena`).
     """
 
     scenarios: tuple[str, ...] = DEFAULT_SCENARIOS
@@ -91,6 +94,7 @@ class LatencyConfig:
     warmup: int = 10
     first_seed: int = 0
     arena_size: float | None = None
+    density: str = "fixed"
 
     def __post_init__(self) -> None:
         if self.trials < 1:
@@ -283,7 +287,10 @@ def plan(cfg: LatencyConfig, report: Callable[[str], None] = print) -> list[Cell
     left_out: dict[str, list[str]] = {}
     for scenario in dict.fromkeys(validate_scenario(s) for s in cfg.scenarios):
         for n, policy in ((n, p) for n in cfg.n_agents for p in dict.fromkeys(cfg.policies)):
-            cell = Cell(scenario, policy, int(n), cfg.steps, cfg.arena_size)
+            side = cfg.arena_size
+            if cfg.density != "fixed" or side is not None:
+                side = arena_size_for(scenario, int(n), cfg.density, cfg.arena_size)
+            cell = Cell(scenario, policy, int(n), cfg.steps, side)
             if not cfg.policies_explicit:
                 try:
                     env = cell.make_env()

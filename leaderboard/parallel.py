@@ -134,7 +134,7 @@ def _warm_up(specs: Sequence[EpisodeSpec]) -> None:
     """
     for spec in {s.scenario: s for s in specs}.values():
         try:
-            env = EpisodeSpec(spec.scenario, "-", spec.n_agents, steps=1).make_env()
+            env = EpisodeSpec(spec.scenario, "-", spec.n_agents, steps=1, arena_size=spec.arena_size).make_env()
             env.reset(seed=0)
             env.step({a: [1.0, 0.0, 0.0, 0.0, 0.0] for a in env.possible_agents})
             env.close()

@@ -35,19 +35,21 @@ __all__ = [
 
 KEY_FIELDS: tuple[str, ...] = (
     "scenario", "policy", "n_agents", "seed", "steps",
-    "noise_sigma", "dropout_rate", "coupling", "variant", "starts",
+    "noise_sigma", "dropout_rate", "coupling", "variant", "starts", "arena_size",
 )  # fmt: skip
-"""Fields that identify an episode; the last five may be absent from a record (``starts``:
-the recorded start set of :mod:`leaderboard.starts`, absent or null for seeded starts)."""
+"""Fields that identify an episode; the last six may be absent from a record (``starts``:
+the recorded start set of :mod:`leaderboard.starts`, absent or null for seeded starts;
+``arena_size``: the arena side ``L`` the episode ran in, so that runs at two densities never
+share records)."""
 
 _KEY_DEFAULTS: dict[str, Any] = {
-    "noise_sigma": 0.0, "dropout_rate": 0.0, "coupling": None, "variant": None, "starts": None,
+    "noise_sigma": 0.0, "dropout_rate": 0.0, "coupling": None, "variant": None, "starts": None, "arena_size": None,
 }  # fmt: skip
 
 DEFAULT_GROUP_BY: tuple[str, ...] = tuple(f for f in KEY_FIELDS if f != "seed")
 """A summary row per configuration, aggregated over seeds."""
 
-EpisodeKey = tuple[str, str, int, int, int, float, float, str | None, str | None, str | None]
+EpisodeKey = tuple[str, str, int, int, int, float, float, str | None, str | None, str | None, float | None]
 
 
 class CorruptRecordError(ValueError):
@@ -114,6 +116,15 @@ def _key_float(record: Mapping[str, Any], field: str) -> float:
     return float(value)
 
 
+def _key_optional_float(record: Mapping[str, Any], field: str) -> float | None:
+    value = record.get(field)
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"record field {field!r} must be a number or null, got {value!r}")
+    return float(value)
+
+
 def episode_key(record: Mapping[str, Any]) -> EpisodeKey:
     """The identity of an episode, normalised so that ``0`` and ``0.0`` give the same key.
 
@@ -121,11 +132,11 @@ def episode_key(record: Mapping[str, Any]) -> EpisodeKey:
         record: a result record with ``scenario``, ``policy``, ``n_agents``, ``seed`` and
             ``steps``, and optionally ``noise_sigma`` (default 0.0), ``dropout_rate``
             (default 0.0), ``coupling``, ``variant`` and ``starts`` (default ``None``; ``""``
-            counts as absent).
+            counts as absent) and ``arena_size`` (default ``None``).
 
     Returns:
         ``(scenario, policy, n_agents, seed, steps, noise_sigma, dropout_rate, coupling,
-        variant, starts)``.
+        variant, starts, arena_size)``.
     """
     missing = [f for f in KEY_FIELDS[:5] if f not in record]
     if missing:
@@ -141,6 +152,7 @@ def episode_key(record: Mapping[str, Any]) -> EpisodeKey:
         _key_optional_str(record, "coupling"),
         _key_optional_str(record, "variant"),
         _key_optional_str(record, "starts"),
+        _key_optional_float(record, "arena_size"),
     )
 
 

@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import spin_envs
+from leaderboard.arena import arena_size_for, check_fits, default_arena_size
 from leaderboard.evaluate import EpisodeSpec
 from leaderboard.factories import build_policy, is_third_party, validate_policy_name
 from leaderboard.scenarios import resolve
@@ -68,6 +69,9 @@ class SweepConfig:
             the shipped ones (the rows get the variant ``checkpoints=<folder>``).
         starts: Recorded starts to replay (``seeds`` are then its trial indices); ``None``:
             seeded starts.
+        density: How the arena grows with ``N`` (:mod:`leaderboard.arena`): ``"fixed"`` (the
+            scenario's default arena, the paper's 100 × 100) or ``"paper"`` (``L = 100·√(N/10)``).
+        arena_size: One arena side for every ``N`` instead (``None``: from ``density``).
     """
 
     scenarios: tuple[str, ...] = ALL_SCENARIOS
@@ -82,6 +86,8 @@ class SweepConfig:
     mapper: str = "paper"
     mappo_checkpoints: str | None = None
     starts: StartSet | None = None
+    density: str = "fixed"
+    arena_size: float | None = None
 
 
 DEFAULTS: dict[str, SweepConfig] = {
@@ -149,7 +155,7 @@ def _missing_mappo_checkpoint(scenario: str, n_agents: int) -> str | None:
 
 def _probe(spec: EpisodeSpec, cache: dict[tuple[Any, ...], str | None]) -> str | None:
     """Why a default policy cannot run this cell (``None`` if it can), cached per configuration."""
-    key = (spec.policy, spec.policy_options, spec.scenario, spec.n_agents)
+    key = (spec.policy, spec.policy_options, spec.scenario, spec.n_agents, spec.arena())
     if key not in cache and spec.policy == "mappo" and not spec.policy_options:
         cache[key] = _missing_mappo_checkpoint(spec.scenario, spec.n_agents)
     if key not in cache:
@@ -190,6 +196,21 @@ def _check_starts(starts: StartSet, scenarios: Sequence[str], cfg: SweepConfig) 
             )
 
 
+def arena_sizes(scenarios: Sequence[str], cfg: SweepConfig) -> dict[tuple[str, int], float]:
+    """The arena side of every (scenario, N) of ``cfg``, each checked to hold its swarm.
+
+    Raises:
+        ValueError: naming ``--density`` or ``--arena-size`` when a swarm does not fit its arena.
+    """
+    flag = f"--arena-size {cfg.arena_size:g}" if cfg.arena_size is not None else f"--density {cfg.density}"
+    out = {}
+    for scenario, n in itertools.product(scenarios, cfg.n_agents):
+        side = arena_size_for(scenario, int(n), cfg.density, cfg.arena_size)
+        check_fits(scenario, int(n), side, flag)
+        out[(scenario, int(n))] = side
+    return out
+
+
 def build_plan(study: str, cfg: SweepConfig) -> Plan:
     """The specs of ``study`` (``run``, ``stress``, ``robustness``, ``scaling``, ``diagnostics``).
 
@@ -208,6 +229,11 @@ def build_plan(study: str, cfg: SweepConfig) -> Plan:
         raise ValueError(f"unknown mapper {cfg.mapper!r}: expected 'paper' or 'trained'")
     if cfg.starts is not None:
         _check_starts(cfg.starts, scenarios, cfg)
+    arenas = arena_sizes(scenarios, cfg)
+    if cfg.starts is not None and any(side != default_arena_size(sc) for (sc, _), side in arenas.items()):
+        raise ValueError(
+            f"--starts {cfg.starts.label} is invalid with another arena: its starts lie in the default one"
+        )
     plan = Plan(study, cfg)
     cache: dict[tuple[Any, ...], str | None] = {}
     left_out: dict[tuple[str, str | None, str], str] = {}
@@ -227,6 +253,7 @@ def build_plan(study: str, cfg: SweepConfig) -> Plan:
                     row["variant"],
                     row["policy_options"],
                     start=None if cfg.starts is None else cfg.starts.get(scenario, int(seed)),
+                    arena_size=arenas[(scenario, int(n))],
                 )
                 if spec.policy == "mappo" and cfg.mappo_checkpoints:
                     path = str(Path(cfg.mappo_checkpoints) / f"{scenario}.pt")

@@ -66,6 +66,8 @@ class VerifyConfig:
         public_seeds: The seeds of the public results.
         fresh: Number of fresh seeds.
         confidence: Coverage of every interval.
+        density: How the arena grows with ``N`` (:mod:`leaderboard.arena`).
+        arena_size: One arena side for every ``N`` instead (``None``: from ``density``).
     """
 
     policy: str
@@ -75,6 +77,8 @@ class VerifyConfig:
     public_seeds: tuple[int, ...] = DEFAULTS["run"].seeds
     fresh: int = 30
     confidence: float = CONFIDENCE
+    density: str = "fixed"
+    arena_size: float | None = None
 
     def __post_init__(self) -> None:
         if self.fresh < 2:
@@ -184,6 +188,8 @@ def _public_records(cfg: VerifyConfig, public_dir: Path | None, out: Path, worke
             seeds=cfg.public_seeds,
             n_agents=cfg.n_agents,
             steps=cfg.steps,
+            density=cfg.density,
+            arena_size=cfg.arena_size,
         ),
     )
     if public_dir is None:

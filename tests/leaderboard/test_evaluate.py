@@ -75,7 +75,9 @@ def test_record_has_every_metric_and_trace() -> None:
     assert sum(record["goal_balance"]) == 10
     # APF gathers the swarm on three goals, which covers the arena worse than a uniform start.
     assert record["lloyd_cost_initial"] < record["lloyd_cost"]
-    assert set(record["timing"]) == {"wall_s", "loop_s", "controller_step_s", "env_step_s"}
+    assert set(record["timing"]) == {
+        "wall_s", "loop_s", "controller_step_s", "env_step_s", "loop_cpu_s", "controller_step_cpu_s", "env_step_cpu_s"
+    }  # fmt: skip
     assert record["version"]
 
 

@@ -133,13 +133,15 @@ def test_append_fails_loudly_if_fsync_fails(tmp_path: Path, monkeypatch: pytest.
 
 def test_episode_key_is_normalised() -> None:
     key = episode_key(record(3))
-    assert key == ("tracking", "spin", 10, 3, 120, 0.0, 0.0, None, None, None)
+    assert key == ("tracking", "spin", 10, 3, 120, 0.0, 0.0, None, None, None, None)
     same = record(3.0, n_agents=10.0, noise_sigma=0, dropout_rate=0.0, coupling="", variant=None)
     assert episode_key(same) == key
     assert episode_key(record(3, coupling="product")) != key
     assert episode_key(record(3, variant="mapper=better")) != key
     assert episode_key(record(3, noise_sigma=0.5)) != key
     assert episode_key(record(3, starts="paper")) != key  # a replayed start is not the seeded one
+    assert episode_key(record(3, arena_size=100)) == episode_key(record(3, arena_size=100.0)) != key
+    assert episode_key(record(3, arena_size=316.2)) != episode_key(record(3, arena_size=100.0))  # another density
 
 
 @pytest.mark.parametrize(
