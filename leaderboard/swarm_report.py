@@ -172,13 +172,15 @@ def figure(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
             n = [r["n_agents"] for r in mine]
             top.plot(n, [r["controller_ms_cpu"] for r in mine], "o-", color=colours[method], label=method)
             bottom.plot(n, [r["per_agent_us_cpu"] for r in mine], "o-", color=colours[method], label=method)
-        sizes = sorted({r["n_agents"] for r in rows})
-        if len(sizes) > 1:  # guides: cost ∝ N and ∝ N², through the smallest N's median
-            ref = [r["controller_ms_cpu"] for r in rows if r["scenario"] == scenario and r.get("controller_ms_cpu")]
-            base = float(np.median(ref)) if ref else 1.0
-            grid = np.array(sizes, dtype=float)
+        measured = [r for r in rows if r["scenario"] == scenario and r.get("controller_ms_cpu")]
+        sizes = sorted({r["n_agents"] for r in measured})
+        if len(sizes) > 1:  # guides: cost ∝ N and ∝ N² from the smallest N's median, within the data's range
+            values = [r["controller_ms_cpu"] for r in measured]
+            base = float(np.median([r["controller_ms_cpu"] for r in measured if r["n_agents"] == sizes[0]]))
+            grid = np.geomspace(sizes[0], sizes[-1], 50)
             top.plot(grid, base * grid / grid[0], ":", color="0.6", lw=1, label="∝ N")
             top.plot(grid, base * (grid / grid[0]) ** 2, "--", color="0.75", lw=1, label="∝ N²")
+            top.set_ylim(min(values) / 2, max(values) * 3)
         for ax in (top, bottom):
             ax.set_xscale("log")
             ax.set_yscale("log")
