@@ -5,6 +5,7 @@ Examples::
     spin-mappo-train --scenario tracking --frames 600000 --seed 0 --out runs/tracking
     spin-mappo-train --scenario tracking --frames 800000 --out runs/tracking --resume
     spin-mappo-train --scenario coverage --frames 3840 --out /tmp/c --set n_envs=8 --set lr=1e-3
+    spin-mappo-train --scenario tracking --frames 96000 --snapshots 4 --out runs/tracking_budget
     spin-mappo-train --scenario tracking --frames 600000 --out runs/tracking \\
         --export mappo_training/checkpoints/tracking.pt
 """
@@ -87,6 +88,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--export", type=Path, default=None, help="at the end, write the small actor-only policy checkpoint here"
     )
+    parser.add_argument(
+        "--snapshots",
+        type=int,
+        default=None,
+        metavar="K",
+        help="keep K policy-only snapshots along the run, at the iterations closest to k/K of the budget, in "
+        "OUT/snapshots/frames_{frames:09d}.pt (default 0: none)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="hide the tqdm progress bar")
     return parser
 
@@ -113,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
         overrides = _parse_set(args.set)
     except ValueError as err:
         parser.error(str(err))  # exits with status 2
-    given = {"total_frames": args.frames, "seed": args.seed, "n_agents": args.n_agents}
+    given = {"total_frames": args.frames, "seed": args.seed, "n_agents": args.n_agents, "snapshots": args.snapshots}
     given = {k: v for k, v in given.items() if v is not None} | overrides
     fields: dict[str, Any] = {"scenario": args.scenario}
     if args.resume:  # the run's own config, with what was given on top; train() refuses any change

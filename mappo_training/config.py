@@ -135,6 +135,11 @@ class TrainConfig:
     eval_every: int = 10
     """Deterministic evaluation on :data:`EVAL_SEEDS` every this many iterations (and at the end)."""
 
+    snapshots: int = 0
+    """Policy-only snapshots to keep along the run: at the end of the iterations closest to each
+    fraction ``k / snapshots`` of the budget (``k = 1 … snapshots``), the actor is written atomically to
+    ``OUT/snapshots/frames_{frames:09d}.pt``; 0 writes none."""
+
     eval_seeds: tuple[int, ...] = field(default=EVAL_SEEDS)
     """Seeds of the evaluation episodes; must be below 10⁶ so that training never uses them."""
 
@@ -158,6 +163,12 @@ class TrainConfig:
             value = getattr(self, name)
             _req(isinstance(value, int) and not isinstance(value, bool) and value >= 1, name, value, "an integer >= 1")
         _req(isinstance(self.seed, int) and self.seed >= 0, "seed", self.seed, "an integer >= 0")
+        _req(
+            isinstance(self.snapshots, int) and not isinstance(self.snapshots, bool) and self.snapshots >= 0,
+            "snapshots",
+            self.snapshots,
+            "an integer >= 0",
+        )
         _req(
             self.coverage_credit in COVERAGE_CREDITS,
             "coverage_credit",
@@ -202,6 +213,24 @@ class TrainConfig:
     def n_iterations(self) -> int:
         """Iterations needed to reach ``total_frames``."""
         return -(-self.total_frames // self.frames_per_batch)
+
+    @property
+    def snapshot_iterations(self) -> tuple[int, ...]:
+        """Iterations (1-based, ascending, distinct) after which a snapshot is written.
+
+        Snapshot ``k`` goes to the iteration whose end is closest to ``k / snapshots`` of the
+        budget (ties to the later one), so the last is always the final iteration; when
+        ``snapshots`` exceeds the iterations, several fractions share one iteration.
+        """
+        n = self.n_iterations
+        return tuple(
+            sorted(
+                {
+                    max(1, min(n, (2 * k * n + self.snapshots) // (2 * self.snapshots)))
+                    for k in range(1, self.snapshots + 1)
+                }
+            )
+        )
 
     @property
     def train_seed_base(self) -> int:

@@ -10,6 +10,8 @@ the loss). Outputs in ``out_dir``:
 * ``train_log.csv``: one row per iteration (frames, returns, losses, entropy, lr, speed).
 * ``eval_log.csv``: one row per evaluation (deterministic, on ``eval_seeds``).
 * ``summary.json``: config, wall time and the last evaluation.
+* ``snapshots/frames_{frames:09d}.pt``: with ``snapshots=K``, the policy-only checkpoint at the
+  iterations closest to each fraction ``k/K`` of the budget (``TrainConfig.snapshot_iterations``).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from mappo_training.checkpoint import (
     check_compatible,
     load_checkpoint,
     load_module_state,
+    policy_payload,
     restore_rng_state,
     save_checkpoint,
 )
@@ -49,6 +52,7 @@ from mappo_training.networks import (
 )
 
 CHECKPOINT_NAME = "checkpoint.pt"
+SNAPSHOT_DIR = "snapshots"
 TRAIN_FIELDS = (
     "iteration",
     "frames",
@@ -167,6 +171,11 @@ class Trainer:
         """Write ``checkpoint.pt`` atomically."""
         return save_checkpoint(self.state_payload(), self.checkpoint_path)
 
+    def save_snapshot(self) -> Path:
+        """Write the policy-only checkpoint of the current iteration to ``snapshots/frames_{frames:09d}.pt``."""
+        path = self.out_dir / SNAPSHOT_DIR / f"frames_{self.frames:09d}.pt"
+        return save_checkpoint(policy_payload(self.state_payload()), path)
+
     def restore(self, payload: dict[str, Any]) -> None:
         """Load networks, optimiser, progress and RNG states from a training checkpoint."""
         if payload["kind"] != "train":
@@ -275,6 +284,7 @@ class Trainer:
                 auto_register_policy_transforms=False,
             )
             torch.set_rng_state(rng_state)  # building the collector must not shift the run's RNG stream
+            snapshot_at = set(cfg.snapshot_iterations)
             tick = time.perf_counter()
             done_here = 0
             for data in collector:
@@ -314,6 +324,8 @@ class Trainer:
                     break
                 if self.iteration % cfg.checkpoint_every == 0 or last:
                     self.save()
+                if self.iteration in snapshot_at:
+                    self.save_snapshot()
                 bar.update(cfg.frames_per_batch)
                 tick = time.perf_counter()
             collector.shutdown()
