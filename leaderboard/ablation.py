@@ -28,7 +28,7 @@ from leaderboard.evaluate import EpisodeSpec
 from leaderboard.parallel import run_sweep
 from leaderboard.scenarios import ordered_scenarios, resolve, scenario_label
 from leaderboard.site import write_manifest
-from leaderboard.stats import Interval, iqm_interval
+from leaderboard.stats import Interval, iqm_interval, versus
 from leaderboard.store import ResultStore, format_markdown_table, write_table
 from leaderboard.sweeps import ALL_SCENARIOS
 
@@ -154,13 +154,7 @@ def _cells(records: Sequence[Mapping[str, Any]]) -> dict[tuple[str, int, str], l
 
 def _versus(est: Interval, full: Interval | None, up: bool) -> str:
     """``better``/``worse`` where the intervals are disjoint (by the metric's direction), else ``≈``."""
-    if full is None:
-        return ""
-    if est.low > full.high:
-        return "better" if up else "worse"
-    if est.high < full.low:
-        return "worse" if up else "better"
-    return "≈"
+    return "" if full is None else versus(est, full, up)
 
 
 def ablation_table(records: Sequence[Mapping[str, Any]]) -> tuple[list[dict], list[dict], list[str]]:

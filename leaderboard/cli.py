@@ -32,7 +32,7 @@ from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
-from leaderboard import ablation, cli_tools, figures, stats_report, swarm, tables  # noqa: E402
+from leaderboard import ablation, budget_report, cli_tools, figures, stats_report, swarm, tables  # noqa: E402
 from leaderboard._io import FolderInUse, atomic_write_text, folder_lock  # noqa: E402
 from leaderboard.arena import arena_flags  # noqa: E402
 from leaderboard.factories import is_third_party, validate_policy_name  # noqa: E402
@@ -58,9 +58,10 @@ SUBCOMMANDS = {
     "diagnostics": "Fig 2: six panels per scenario: task metric, clique count, clique size, policy entropy over time, ...",
     **cli_tools.SUBCOMMANDS,
     "ablation": ablation.DESCRIPTION,
+    "budget": budget_report.DESCRIPTION,
 }
 #: Subcommands whose module brings its own flags (``add_arguments``) and handler (``main``).
-_OWN_MODULES = {"ablation": ablation}
+_OWN_MODULES = {"ablation": ablation, "budget": budget_report}
 EXIT_OK, EXIT_FAILED_CELLS, EXIT_USAGE, EXIT_NOTHING_WRITTEN, EXIT_IN_USE, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
 EXIT_CODES = {
     EXIT_OK: "everything ran and was written",
@@ -458,9 +459,10 @@ def _policy_path(args: argparse.Namespace) -> None:
     imported from it, so that a stray ``torch.py`` in the current folder never runs.
     """
     names: list[str] = []
-    for attr in ("policy", "policies"):
+    for attr in ("policy", "policies", "references"):
         value = getattr(args, attr, None)
         names += [value] if isinstance(value, str) else list(value or [])
+    names += [entry.partition("=")[2] for entry in getattr(args, "snapshot", None) or []]  # budget's FRAMES=m:f
     cwd = os.path.realpath(os.getcwd())
     if any(is_third_party(n) for n in names):
         if cwd not in [os.path.realpath(p or ".") for p in sys.path]:

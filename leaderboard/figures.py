@@ -31,6 +31,7 @@ from leaderboard.tables import group_records, label  # noqa: E402
 __all__ = [
     "diagnostics_figure",
     "dropout_figure",
+    "method_colours",
     "noise_figure",
     "run_figure",
     "scaling_figure",
@@ -56,6 +57,11 @@ def _colours(labels: Sequence[str]) -> dict[str, str]:
     for name in labels:
         out[name] = _PALETTE.get(name) or next(spare)
     return out
+
+
+def method_colours(labels: Sequence[str]) -> dict[str, str]:
+    """The colour of each method label, the same as in every figure of the leaderboard."""
+    return _colours(labels)
 
 
 def _scenarios(records: Records) -> list[str]:

@@ -40,6 +40,7 @@ __all__ = [
     "probability_of_improvement_tasks",
     "score_distribution",
     "score_distribution_tasks",
+    "versus",
 ]
 
 #: Share of runs cut from each end by the interquartile mean.
@@ -145,6 +146,19 @@ def iqm_interval(
     )
     low, high = _bounds(replicates, confidence)
     return Interval(iqm(arr), float(low), float(high))
+
+
+def versus(est: Interval, other: Interval, higher_is_better: bool = True) -> str:
+    """``"better"``/``"worse"`` where ``est``'s interval lies wholly beyond ``other``'s, else ``"≈"``.
+
+    Disjoint intervals are the tables' criterion for a separated pair; the direction of the
+    metric says which side is better.
+    """
+    if est.low > other.high:
+        return "better" if higher_is_better else "worse"
+    if est.high < other.low:
+        return "worse" if higher_is_better else "better"
+    return "≈"
 
 
 def iqm_range(
