@@ -120,7 +120,7 @@ def _later_candidates(a, cx, cy, start, members, width, out):  # pragma: no cove
 
 # ----------------------------------------------------- sequential exclusion
 @_jit
-def _push_pair(x, v, a, b, gap, limit, factor, side, moved):  # pragma: no cover - compiled
+def _push_pair(x, v, a, b, gap, limit, factor, side):  # pragma: no cover - compiled
     """The prototype's push of one pair, in place on one copy's ``(N, 2)`` arrays; True if pushed."""
     dx = x[a, 0] - x[b, 0]
     dy = x[a, 1] - x[b, 1]
@@ -128,14 +128,10 @@ def _push_pair(x, v, a, b, gap, limit, factor, side, moved):  # pragma: no cover
     if not (1e-9 < dist < limit):
         return False
     half = 0.5 * (gap - dist) / dist
-    ox, oy = x[a, 0], x[a, 1]
-    x[a, 0] = min(max(ox + half * dx, 0.0), side)
-    x[a, 1] = min(max(oy + half * dy, 0.0), side)
-    moved[a] += math.hypot(x[a, 0] - ox, x[a, 1] - oy)
-    ox, oy = x[b, 0], x[b, 1]
-    x[b, 0] = min(max(ox - half * dx, 0.0), side)
-    x[b, 1] = min(max(oy - half * dy, 0.0), side)
-    moved[b] += math.hypot(x[b, 0] - ox, x[b, 1] - oy)
+    x[a, 0] = min(max(x[a, 0] + half * dx, 0.0), side)
+    x[a, 1] = min(max(x[a, 1] + half * dy, 0.0), side)
+    x[b, 0] = min(max(x[b, 0] - half * dx, 0.0), side)
+    x[b, 1] = min(max(x[b, 1] - half * dy, 0.0), side)
     v[a, 0] *= factor
     v[a, 1] *= factor
     v[b, 0] *= factor
@@ -153,67 +149,134 @@ def _may_push(x, a, b, reach2):  # pragma: no cover - compiled
 
 
 @_jit
-def _sequential_dense(x, v, gap, limit, factor, side, sweeps, moved):  # pragma: no cover - compiled
+def _sequential_dense(x, v, gap, limit, factor, side, sweeps):  # pragma: no cover - compiled
     n = x.shape[0]
     reach2 = limit * limit * (1.0 + 1e-9)
     for _ in range(sweeps):
         pushed = False
         for a in range(n - 1):
             for b in range(a + 1, n):
-                if _may_push(x, a, b, reach2) and _push_pair(x, v, a, b, gap, limit, factor, side, moved):
+                if _may_push(x, a, b, reach2) and _push_pair(x, v, a, b, gap, limit, factor, side):
                     pushed = True
         if not pushed:
             return
 
 
-@_jit
-def _two_largest_sum(values):  # pragma: no cover - compiled
-    first = 0.0
-    second = 0.0
-    for value in values:
-        if value > first:
-            first, second = value, first
-        elif value > second:
-            second = value
-    return first + second
+@_inline
+def _cell_of(x, i, cell, width):  # pragma: no cover - compiled
+    gx = min(max(int(x[i, 0] / cell), 0), width - 1)
+    gy = min(max(int(x[i, 1] / cell), 0), width - 1)
+    return gx * width + gy
+
+
+@_inline
+def _relocate(x, i, cell, width, home, head, nxt, prv):  # pragma: no cover - compiled
+    """Move agent ``i`` to the cell of its current position in the linked cell lists."""
+    c = _cell_of(x, i, cell, width)
+    old = home[i]
+    if c == old:
+        return
+    if prv[i] >= 0:
+        nxt[prv[i]] = nxt[i]
+    else:
+        head[old] = nxt[i]
+    if nxt[i] >= 0:
+        prv[nxt[i]] = prv[i]
+    home[i] = c
+    prv[i] = -1
+    nxt[i] = head[c]
+    if head[c] >= 0:
+        prv[head[c]] = i
+    head[c] = i
+
+
+@_inline
+def _candidates_above(a, lo, home, head, nxt, width, out):  # pragma: no cover - compiled
+    """Agents ``b > lo`` in the 3 × 3 cells around agent ``a``'s cell, ascending, into ``out``; returns the count."""
+    count = 0
+    gx, gy = home[a] // width, home[a] % width
+    for cx in range(max(gx - 1, 0), min(gx + 2, width)):
+        for cy in range(max(gy - 1, 0), min(gy + 2, width)):
+            b = head[cx * width + cy]
+            while b >= 0:
+                if b > lo:
+                    # Insertion sort: a handful of candidates, so cheaper than a sort call.
+                    q = count
+                    while q > 0 and out[q - 1] > b:
+                        out[q] = out[q - 1]
+                        q -= 1
+                    out[q] = b
+                    count += 1
+                b = nxt[b]
+    return count
+
+
+@_inline
+def _room(x, a, home, cell, width, gap, side):  # pragma: no cover - compiled
+    """How far agent ``a`` may move before a peer within ``gap`` of it can lie outside its 3 × 3 cells."""
+    gx, gy = home[a] // width, home[a] % width
+    room = 2.0 * side  # the outer cells reach to the arena's walls, and nothing lies beyond
+    if gx > 0:
+        room = min(room, x[a, 0] - (gx - 1) * cell)
+    if gx < width - 1:
+        room = min(room, (gx + 2) * cell - x[a, 0])
+    if gy > 0:
+        room = min(room, x[a, 1] - (gy - 1) * cell)
+    if gy < width - 1:
+        room = min(room, (gy + 2) * cell - x[a, 1])
+    # Less the query radius, and a hair for the rounding of ``x / cell`` at cell borders.
+    return room - gap - 1e-9 * (cell + side)
 
 
 @_jit
-def _sequential_grid(x, v, gap, limit, factor, side, sweeps, moved):  # pragma: no cover - compiled
-    # Candidates of every sweep come from one grid built on the positions before the first,
-    # with cells ``gap + slack`` wide. A pair that overlaps when it is visited was closer than
-    # ``gap + moved_a + moved_b`` at the start (``moved`` sums each agent's pushes), so the
-    # grid holds it as long as no two agents moved more than ``slack`` in total; otherwise
-    # the exclusion is redone from the start with a wider slack.
+def _sequential_grid(x, v, gap, limit, factor, side, sweeps):  # pragma: no cover - compiled
+    # The pairs are visited in the double loop's order, a ascending and then b > a ascending,
+    # but b runs only over the agents in the 3 × 3 cells around a. The cell lists follow the
+    # agents as they are pushed, so they always hold the current positions. Agent a's
+    # candidates are taken once per row; only a and its candidates move within the row, and
+    # a's candidates are taken again (those above the last one visited) if a itself moves
+    # so far that a peer within ``gap`` could lie outside the cells they came from.
     n = x.shape[0]
-    slack = gap
     reach2 = limit * limit * (1.0 + 1e-9)
+    # Cells at least 2·gap wide, so that a row is rarely taken again; at most about 2·√N per
+    # axis: finer grids cost more to clear than they save.
+    cell = max(2.0 * gap * 1.000001, side / min(1023.0, max(1.0, 2.0 * math.sqrt(n))))
+    width = int(side / cell) + 1
+    head = np.full(width * width, -1, np.int64)
+    nxt = np.full(n, -1, np.int64)
+    prv = np.full(n, -1, np.int64)
+    home = np.empty(n, np.int64)
+    for i in range(n):
+        c = _cell_of(x, i, cell, width)
+        home[i] = c
+        nxt[i] = head[c]
+        if head[c] >= 0:
+            prv[head[c]] = i
+        head[c] = i
     out = np.empty(n, np.int64)
-    x0 = x.copy()
-    v0 = v.copy()
-    while True:
-        moved[:] = 0.0
-        cx, cy, start, members, width = _build_grid(x0, gap + slack, side)
-        complete = True
-        for _ in range(sweeps):
-            pushed = False
-            for a in range(n - 1):
-                count = _later_candidates(a, cx, cy, start, members, width, out)
-                for k in range(count):
-                    b = out[k]
-                    if _may_push(x, a, b, reach2) and _push_pair(x, v, a, b, gap, limit, factor, side, moved):
-                        pushed = True
-            top = _two_largest_sum(moved)
-            if top > slack:
-                complete = False
-                break
-            if not pushed:
-                break
-        if complete:
+    for _ in range(sweeps):
+        pushed = False
+        for a in range(n - 1):
+            count = _candidates_above(a, a, home, head, nxt, width, out)
+            ax, ay = x[a, 0], x[a, 1]
+            room = _room(x, a, home, cell, width, gap, side)
+            k = 0
+            while k < count:
+                if max(abs(x[a, 0] - ax), abs(x[a, 1] - ay)) > room:
+                    lo = out[k - 1] if k > 0 else a
+                    count = _candidates_above(a, lo, home, head, nxt, width, out)
+                    ax, ay = x[a, 0], x[a, 1]
+                    room = _room(x, a, home, cell, width, gap, side)
+                    k = 0
+                    continue
+                b = out[k]
+                if _may_push(x, a, b, reach2) and _push_pair(x, v, a, b, gap, limit, factor, side):
+                    pushed = True
+                    _relocate(x, a, cell, width, home, head, nxt, prv)
+                    _relocate(x, b, cell, width, home, head, nxt, prv)
+                k += 1
+        if not pushed:
             return
-        x[:] = x0
-        v[:] = v0
-        slack = 2.0 * top + gap
 
 
 @_jit
@@ -233,12 +296,11 @@ def exclusion_sequential(pos, vel, gap, factor, side, sweeps):  # pragma: no cov
     if n < 2 or gap <= 0.0 or sweeps == 0:
         return
     limit = gap - PUSH_TOLERANCE
-    moved = np.zeros(n)
     for e in range(pos.shape[0]):
         if n <= DENSE_MAX:
-            _sequential_dense(pos[e], vel[e], gap, limit, factor, side, sweeps, moved)
+            _sequential_dense(pos[e], vel[e], gap, limit, factor, side, sweeps)
         else:
-            _sequential_grid(pos[e], vel[e], gap, limit, factor, side, sweeps, moved)
+            _sequential_grid(pos[e], vel[e], gap, limit, factor, side, sweeps)
 
 
 # ----------------------------------------------------- vectorized exclusion
@@ -365,22 +427,25 @@ def _gather_dense(p, i, r2, d2s, js):  # pragma: no cover - compiled
 
 
 @_inline
-def _gather_grid(p, i, r2, d2s, js, cx, cy, start, members, width):  # pragma: no cover - compiled
-    """Peers of agent ``i`` within ``√r2`` among the 3 × 3 cells around its own (any order); returns the count."""
+def _gather_grid(p, i, r2, d2s, js, cx, cy, start, members, width, sorted_xy):  # pragma: no cover - compiled
+    """Peers of agent ``i`` within ``√r2`` among the 3 × 3 cells around its own (any order); returns the count.
+
+    ``d2s`` and ``js`` need one spare slot: every candidate is written and the count moves
+    on only for a peer, which avoids a mispredicted branch per candidate.
+    """
     count = 0
     xi, yi = p[i, 0], p[i, 1]
+    low, high = max(cy[i] - 1, 0), min(cy[i] + 2, width)
     for gx in range(max(cx[i] - 1, 0), min(cx[i] + 2, width)):
-        for gy in range(max(cy[i] - 1, 0), min(cy[i] + 2, width)):
-            c = gx * width + gy
-            for q in range(start[c], start[c + 1]):
-                j = members[q]
-                dx = p[j, 0] - xi
-                dy = p[j, 1] - yi
-                d2 = dx * dx + dy * dy
-                if d2 <= r2 and j != i:
-                    d2s[count] = d2
-                    js[count] = j
-                    count += 1
+        # Cells gx·width + gy for consecutive gy are consecutive in ``members``: one range per row.
+        for q in range(start[gx * width + low], start[gx * width + high]):
+            dx = sorted_xy[q, 0] - xi
+            dy = sorted_xy[q, 1] - yi
+            d2 = dx * dx + dy * dy
+            j = members[q]
+            d2s[count] = d2
+            js[count] = j
+            count += (d2 <= r2) & (j != i)
     return count
 
 
@@ -395,20 +460,27 @@ def _rank(d2s, js, count, a):  # pragma: no cover - compiled
 
 
 @_inline
-def _gather(p, i, r2, d2s, js, cx, cy, start, members, width):  # pragma: no cover - compiled
+def _gather(p, i, r2, d2s, js, cx, cy, start, members, width, sorted_xy):  # pragma: no cover - compiled
     """Peers of agent ``i`` within ``√r2``: every agent for a small copy (``width == 0``), else the grid's 3 × 3 cells."""
     if width == 0:
         return _gather_dense(p, i, r2, d2s, js)
-    return _gather_grid(p, i, r2, d2s, js, cx, cy, start, members, width)
+    return _gather_grid(p, i, r2, d2s, js, cx, cy, start, members, width, sorted_xy)
 
 
 @_jit
 def _grid_or_none(p, radius, side):  # pragma: no cover - compiled
-    """The cell grid of a large copy, or an empty one (``width == 0``) when every pair is scanned."""
+    """The cell grid of a large copy with its positions in cell order ``(N, 2)``, or an empty one
+    (``width == 0``) when every pair is scanned."""
     if p.shape[0] <= DENSE_MAX:
         empty = np.empty(0, np.int64)
-        return empty, empty, empty, empty, 0
-    return _build_grid(p, radius, side)
+        return empty, empty, empty, empty, 0, np.empty((0, 2))
+    cx, cy, start, members, width = _build_grid(p, radius, side)
+    # Positions in cell order, so that the scan of a row of cells reads memory in sequence.
+    sorted_xy = np.empty((p.shape[0], 2))
+    for q in range(p.shape[0]):
+        sorted_xy[q, 0] = p[members[q], 0]
+        sorted_xy[q, 1] = p[members[q], 1]
+    return cx, cy, start, members, width, sorted_xy
 
 
 @_jit
@@ -422,17 +494,17 @@ def nearest_peers(pos, radius, k, side, index, mask):  # pragma: no cover - comp
     """
     n = pos.shape[1]
     r2 = radius * radius
-    d2s = np.empty(n)
-    js = np.empty(n, np.int64)
+    d2s = np.empty(n + 1)  # a spare slot for the branch-free gather
+    js = np.empty(n + 1, np.int64)
     index[:] = 0
     mask[:] = False
     if k == 0 or n < 2:
         return
     for e in range(pos.shape[0]):
         p = pos[e]
-        cx, cy, start, members, width = _grid_or_none(p, radius, side)
+        cx, cy, start, members, width, sorted_xy = _grid_or_none(p, radius, side)
         for i in range(n):
-            count = _gather(p, i, r2, d2s, js, cx, cy, start, members, width)
+            count = _gather(p, i, r2, d2s, js, cx, cy, start, members, width, sorted_xy)
             for a in range(count):
                 rank = _rank(d2s, js, count, a)
                 if rank < k:
@@ -451,32 +523,33 @@ def observe(pos, vel, tgt, radius, k, side, obs):  # pragma: no cover - compiled
     n, m = pos.shape[1], tgt.shape[1]
     t_end = 4 + 2 * m
     r2 = radius * radius
-    d2s = np.empty(n)
-    js = np.empty(n, np.int64)
+    d2s = np.empty(n + 1)  # a spare slot for the branch-free gather
+    js = np.empty(n + 1, np.int64)
     for e in range(pos.shape[0]):
         p = pos[e]
-        cx, cy, start, members, width = _grid_or_none(p, radius, side)
+        cx, cy, start, members, width, sorted_xy = _grid_or_none(p, radius, side)
+        out = obs[e]
         for i in range(n):
+            row = out[i]  # one agent's row: 1-d indexing in the loops below
             x, y = p[i, 0], p[i, 1]
-            obs[e, i, 0] = x
-            obs[e, i, 1] = y
-            obs[e, i, 2] = vel[e, i, 0]
-            obs[e, i, 3] = vel[e, i, 1]
+            row[0] = x
+            row[1] = y
+            row[2] = vel[e, i, 0]
+            row[3] = vel[e, i, 1]
             for q in range(m):
-                obs[e, i, 4 + 2 * q] = tgt[e, q, 0] - x
-                obs[e, i, 5 + 2 * q] = tgt[e, q, 1] - y
-            for q in range(t_end, t_end + 3 * k):
-                obs[e, i, q] = 0.0
+                row[4 + 2 * q] = tgt[e, q, 0] - x
+                row[5 + 2 * q] = tgt[e, q, 1] - y
+            row[t_end:] = 0.0
             if k == 0:
                 continue
-            count = _gather(p, i, r2, d2s, js, cx, cy, start, members, width)
+            count = _gather(p, i, r2, d2s, js, cx, cy, start, members, width, sorted_xy)
             for a in range(count):
                 rank = _rank(d2s, js, count, a)
                 if rank < k:
                     j = js[a]
-                    obs[e, i, t_end + 2 * rank] = p[j, 0] - x
-                    obs[e, i, t_end + 2 * rank + 1] = p[j, 1] - y
-                    obs[e, i, t_end + 2 * k + rank] = 1.0
+                    row[t_end + 2 * rank] = p[j, 0] - x
+                    row[t_end + 2 * rank + 1] = p[j, 1] - y
+                    row[t_end + 2 * k + rank] = 1.0
 
 
 # ------------------------------------------------------------------ lattices

@@ -186,10 +186,11 @@ def reference_step_sequential(positions, velocities, actions, cfg: WorldConfig):
 
 
 @pytest.mark.parametrize(
-    ("n", "side", "sweeps"), [(2, 12.0, 3), (5, 15.0, 3), (12, 25.0, 3), (40, 40.0, 3), (40, 30.0, 8), (300, 160.0, 3)]
+    ("n", "side", "sweeps"),
+    [(2, 12.0, 3), (5, 15.0, 3), (12, 25.0, 3), (40, 40.0, 3), (40, 30.0, 8), (300, 160.0, 3), (300, 60.0, 8)],
 )
 def test_sequential_exclusion_matches_the_double_loop(n: int, side: float, sweeps: int) -> None:
-    """Crowded states push agents far within one sweep, so the wider-candidate redo runs too."""
+    """Crowded states push agents far within one sweep, so the grid path re-takes rows too (side 60)."""
     rng = np.random.default_rng(n + sweeps)
     cfg = WorldConfig(n_agents=1, arena_size=side, exclusion_sweeps=sweeps, exclusion="sequential")
     for _ in range(15 if n < 300 else 2):
@@ -198,6 +199,26 @@ def test_sequential_exclusion_matches_the_double_loop(n: int, side: float, sweep
         ref_x, ref_v = reference_step_sequential(x, v, a, cfg)
         np.testing.assert_allclose(got_x, ref_x, rtol=0, atol=1e-12)
         np.testing.assert_allclose(got_v, ref_v, rtol=0, atol=1e-12)
+
+
+def test_sequential_exclusion_follows_an_agent_pushed_out_of_its_cells() -> None:
+    """Agent 0 is pushed 7 times to the right within its own row, past the cells its
+    candidates came from, into a peer (agent 8) that was out of reach at the row's start."""
+    n, side = 100, 160.0  # above the dense scan's size; cells of 8 = 2 x the gap
+    x = np.empty((n, 2))
+    x[0] = (80.5, 80.5)
+    for k in range(1, 8):  # each 0.5 from where agent 0 will be when their pair is visited
+        x[k] = (80.5 + 1.75 * (k - 1) - 0.5, 80.5)
+    x[8] = (96.2, 80.5)
+    rest = np.arange(n - 9)
+    x[9:] = np.column_stack([4.0 + 8.0 * (rest % 19), 120.0 + 8.0 * (rest // 19)])
+    v, a = np.zeros((n, 2)), np.zeros((n, 5))
+    cfg = WorldConfig(n_agents=1, arena_size=side, exclusion="sequential")
+    got_x, got_v = core.step_dynamics(x, v, a, cfg)
+    ref_x, ref_v = reference_step_sequential(x, v, a, cfg)
+    np.testing.assert_allclose(got_x, ref_x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got_v, ref_v, rtol=0, atol=1e-12)
+    assert ref_x[0, 0] > 92.0 and ref_x[8, 0] != x[8, 0]  # the far pair was reached and pushed
 
 
 @pytest.mark.parametrize(("n", "side"), [(6, 30.0), (60, 80.0), (300, 180.0), (900, 145.0)])
