@@ -35,6 +35,7 @@ from leaderboard.scenarios import metric_axis_label, ordered_scenarios, resolve,
 from leaderboard.site import write_manifest
 from leaderboard.stats import iqm_interval
 from leaderboard.store import ResultStore, format_markdown_table, write_table
+from leaderboard.sweeps import ALL_SCENARIOS
 
 __all__ = ["DESCRIPTION", "PRESET_SEEDS", "add_arguments", "budget_figure", "config_from_args", "main"]
 
@@ -80,9 +81,9 @@ def budget_figure(records: Sequence[Mapping[str, Any]], path: str | Path) -> Pat
             span += frames
         lo, hi = (min(span), max(span)) if span else (0.0, 1.0)
         for name, scores in cells.references.get(scenario, {}).items():
-            est = iqm_interval(scores)
-            ax.axhline(est.point, color=colours[name], lw=1.2, ls="--", label=name)
-            ax.axhspan(est.low, est.high, color=colours[name], alpha=0.1, lw=0)
+            line = iqm_interval(scores)
+            ax.axhline(line.point, color=colours[name], lw=1.2, ls="--", label=name)
+            ax.axhspan(line.low, line.high, color=colours[name], alpha=0.1, lw=0)
         ax.set_xlim(lo - 0.03 * (hi - lo or 1.0), hi + 0.03 * (hi - lo or 1.0))
         ax.set_title(scenario_label(scenario), fontsize=10)
         ax.set_xlabel("training frames", fontsize=9)
@@ -191,7 +192,7 @@ def config_from_args(args: argparse.Namespace) -> BudgetConfig:
     elif all(s.scenario is not None for s in snapshots):
         scenarios = tuple(ordered_scenarios({str(s.scenario) for s in snapshots}))
     else:
-        scenarios = BudgetConfig.__dataclass_fields__["scenarios"].default
+        scenarios = ALL_SCENARIOS  # a factory's snapshots run on every scenario
     count = args.seeds or PRESET_SEEDS[args.preset]
     return BudgetConfig(
         snapshots=tuple(snapshots),

@@ -75,8 +75,9 @@ def test_plan_scores_each_snapshot_on_its_scenario_and_references_as_the_run_stu
         ("tracking", ("MAPPO", 100)),
         ("tracking", ("MAPPO", 200)),
     }  # a checkpoint runs only on the scenario it was trained on
-    assert all(dict(s.policy_options)["checkpoint"].endswith(f"frames_{s.variant.split('=')[1].split()[0].zfill(9)}.pt")
-               for s in mappo)  # fmt: skip
+    for spec in mappo:
+        point = budget.parse_variant(spec.variant)
+        assert point is not None and dict(spec.policy_options)["checkpoint"].endswith(f"frames_{point[1]:09d}.pt")
     assert {s.scenario for s in specs if s.policy == FACTORY} == {"tracking", "multi_goal"}
     refs = [s for s in specs if s.variant is None]
     run = SweepConfig(
