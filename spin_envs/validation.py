@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from spin_envs import kernels
 from spin_envs.config import WorldConfig
 
 #: Reset option keys a world understands.
@@ -57,13 +58,12 @@ def check_actions(actions: Any, n_envs: int, n_agents: int, strict: bool, batche
     if raw.dtype.kind not in "biuf":
         raise ValueError(f"actions have dtype {raw.dtype}: expected real numbers in [0, 1]")
     a = np.ascontiguousarray(raw, dtype=np.float64)
-    # Whole-array checks first: row-wise reductions cost more and are only needed to name the agent.
-    if not np.isfinite(a).all():
-        e, i = (int(v) for v in np.argwhere(~np.isfinite(a).all(axis=2))[0][:2])
+    # One compiled pass finds the first bad row, so the common case costs one call.
+    status, e, i = kernels.action_status(a)
+    if status == 1:
         raise ValueError(f"action of {_where(e, i, batched)} contains NaN or inf: expected finite values in [0, 1]")
-    if a.min() < 0.0 or a.max() > 1.0:
+    if status == 2:
         if strict:
-            e, i = (int(v) for v in np.argwhere(((a < 0.0) | (a > 1.0)).any(axis=2))[0][:2])
             raise ValueError(
                 f"action of {_where(e, i, batched)} is {a[e, i].tolist()}: expected values in [0, 1] (strict_actions=True)"
             )

@@ -22,6 +22,7 @@ from typing import Any, ClassVar, Generic, Literal, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
+from spin_envs import kernels
 from spin_envs.config import WorldConfig
 
 FloatArray = NDArray[np.float64]
@@ -182,18 +183,30 @@ def arena_lattice(arena_size: float, points_per_axis: int) -> FloatArray:
     return np.column_stack([xx.ravel(), yy.ravel()])
 
 
-def nearest_distances(positions: FloatArray, points: FloatArray) -> FloatArray:
-    """Distance from each position to its nearest point.
+def nearest_points(positions: FloatArray, points: FloatArray) -> tuple[FloatArray, NDArray[np.int64]]:
+    """Distance from each position to its nearest point, and that point's index (ties to the lower index).
 
     Args:
         positions: ``(..., N, 2)``.
-        points: ``(..., M, 2)`` with the same leading shape.
+        points: ``(..., M, 2)`` with the same leading shape, ``M >= 1``.
 
     Returns:
-        ``(..., N)`` distances.
+        ``(distances (..., N) float64, owners (..., N) int64)``.
     """
-    diff = positions[..., :, None, :] - points[..., None, :, :]
-    return np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1]).min(axis=-1)
+    pos = np.asarray(positions, dtype=np.float64)
+    pts = np.asarray(points, dtype=np.float64)
+    lead = pos.shape[:-2]
+    flat_pos = np.ascontiguousarray(pos.reshape(-1, pos.shape[-2], 2))
+    flat_pts = np.ascontiguousarray(pts.reshape(-1, pts.shape[-2], 2))
+    dist = np.empty(flat_pos.shape[:2])
+    owner = np.empty(flat_pos.shape[:2], np.int64)
+    kernels.nearest_points(flat_pos, flat_pts, dist, owner)
+    return dist.reshape(*lead, pos.shape[-2]), owner.reshape(*lead, pos.shape[-2])
+
+
+def nearest_distances(positions: FloatArray, points: FloatArray) -> FloatArray:
+    """Distance ``(..., N)`` from each position ``(..., N, 2)`` to its nearest point ``(..., M, 2)``."""
+    return nearest_points(positions, points)[0]
 
 
 def stack_tasks(tasks: list[Task]) -> Task:

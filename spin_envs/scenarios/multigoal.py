@@ -3,10 +3,19 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 from spin_envs.config import MultiGoalConfig
 from spin_envs.env import SwarmEnv
-from spin_envs.scenarios.base import COMMON_DOC, FloatArray, MetricInfo, Scenario, Task, nearest_distances
+from spin_envs.scenarios.base import (
+    COMMON_DOC,
+    FloatArray,
+    MetricInfo,
+    Scenario,
+    Task,
+    nearest_distances,
+    nearest_points,
+)
 
 
 def goal_counts(positions: FloatArray, goals: FloatArray) -> np.ndarray:
@@ -16,11 +25,13 @@ def goal_counts(positions: FloatArray, goals: FloatArray) -> np.ndarray:
         positions: ``(E, N, 2)``.
         goals: ``(E, M, 2)``.
     """
-    diff = positions[:, :, None, :] - goals[:, None, :, :]
-    nearest = (diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1]).argmin(axis=2)  # (E, N)
-    e, m = goals.shape[0], goals.shape[1]
-    flat = nearest + m * np.arange(e)[:, None]
-    return np.bincount(flat.ravel(), minlength=e * m).reshape(e, m)
+    return _counts(nearest_points(positions, goals)[1], goals.shape[1])
+
+
+def _counts(owner: NDArray[np.int64], m: int) -> NDArray[np.int64]:
+    """Head-counts ``(E, M)`` from each agent's nearest goal ``owner`` ``(E, N)``."""
+    e = owner.shape[0]
+    return np.bincount((owner + m * np.arange(e)[:, None]).ravel(), minlength=e * m).reshape(e, m)
 
 
 class MultiGoal(Scenario[MultiGoalConfig]):
@@ -66,10 +77,10 @@ class MultiGoal(Scenario[MultiGoalConfig]):
         return nearest_distances(positions, targets).mean(axis=-1)
 
     def reward(self, positions: FloatArray, targets: FloatArray, cfg: MultiGoalConfig) -> FloatArray:
-        counts = goal_counts(positions, targets)
+        dist, owner = nearest_points(positions, targets)  # one pass for the distance and the head-counts
         fair = positions.shape[1] / targets.shape[1]
-        imbalance = np.abs(counts - fair).mean(axis=1) / fair
-        return -(self.task_metric(positions, targets, cfg) + 5.0 * imbalance) / (10.0 * cfg.scale)
+        imbalance = np.abs(_counts(owner, targets.shape[1]) - fair).mean(axis=1) / fair
+        return -(dist.mean(axis=-1) + 5.0 * imbalance) / (10.0 * cfg.scale)
 
 
 class MultiGoalEnv(SwarmEnv):

@@ -47,9 +47,10 @@ class Tracking(Scenario[TrackingConfig]):
     def _offset(task: Task, t: NDArray[np.int64], cfg: TrackingConfig) -> FloatArray:
         """``(E, 2)`` offset of the path from its centre at steps ``t`` ``(E,)``."""
         a, phi = np.asarray(task["amplitude"]), np.asarray(task["phase"])
-        return np.stack(
-            [a[..., 0] * np.sin(cfg.omega_x * t + phi), a[..., 1] * np.cos(cfg.omega_y * t + phi / 2.0)], -1
-        )
+        out = np.empty(np.broadcast_shapes(a.shape, np.shape(t) + (2,)))
+        out[..., 0] = a[..., 0] * np.sin(cfg.omega_x * t + phi)
+        out[..., 1] = a[..., 1] * np.cos(cfg.omega_y * t + phi / 2.0)
+        return out
 
     def task_from_targets(self, targets: FloatArray, task: Task, cfg: TrackingConfig) -> Task:
         # Keep the sampled amplitudes and phase; shift the centre so that the path
@@ -59,7 +60,9 @@ class Tracking(Scenario[TrackingConfig]):
 
     def targets_at(self, task: Task, t: NDArray[np.int64], cfg: TrackingConfig) -> FloatArray:
         s = cfg.scale
-        point = np.clip(task["center"] + self._offset(task, t, cfg), cfg.clip_low * s, cfg.clip_high * s)
+        point = task["center"] + self._offset(task, t, cfg)
+        # ndarray.clip in place: half the cost of np.clip on the tiny arrays of a step
+        point.clip(cfg.clip_low * s, cfg.clip_high * s, out=point)
         return point[..., None, :]
 
     def task_metric(self, positions: FloatArray, targets: FloatArray, cfg: TrackingConfig) -> FloatArray:
