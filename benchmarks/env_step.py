@@ -1,10 +1,10 @@
-"""Env step time of spin_envs against mpe2's ``simple_spread_v3``.
+"""Env step time of spin_envs against mpe2's ``simple_spread`` (``_v4`` in mpe2 1.2, else ``_v3``).
 
 Times one env step, observations included, under uniform random actions, through
 the batched ``step_arrays`` path and through the PettingZoo dict ``step``, for
 ``N`` agents at the paper's density (``arena_size = 100·sqrt(N/10)``, 10 agents per
 100²) and at a 10× denser "crowded" one (``arena_size = 100·sqrt(N/100)``), and
-mpe2 ``simple_spread_v3.parallel_env(N=..., continuous_actions=True)`` at N = 10
+mpe2 ``simple_spread_v4.parallel_env(N=..., continuous_actions=True)`` at N = 10
 and 100 in the same run. Actions (and their dicts) are drawn before the clock
 starts, resets happen off the clock, and each figure is the best block mean of
 ``--repeats`` blocks (the least disturbed by other load on a shared machine), as wall
@@ -127,12 +127,23 @@ def time_spin(
     return row
 
 
+def mpe2_spread() -> Any:
+    """mpe2's ``simple_spread`` module: ``simple_spread_v4`` (mpe2 1.2) or ``simple_spread_v3`` (earlier); None without mpe2."""
+    import importlib
+
+    for name in ("mpe2.simple_spread_v4", "mpe2.simple_spread_v3"):
+        try:
+            return importlib.import_module(name)
+        except ImportError:
+            continue
+    return None
+
+
 def time_mpe2(n: int, repeats: int, budget_s: float, rng: np.random.Generator) -> Timing | None:
-    try:
-        from mpe2 import simple_spread_v3
-    except ImportError:
+    spread = mpe2_spread()
+    if spread is None:
         return None
-    env = simple_spread_v3.parallel_env(N=n, continuous_actions=True, max_cycles=120)
+    env = spread.parallel_env(N=n, continuous_actions=True, max_cycles=120)
     env.reset(seed=0)
     agents = env.possible_agents
     guess = 0.3 * n if n <= 10 else 0.03 * n * n
@@ -252,8 +263,12 @@ def main(argv: list[str] | None = None) -> None:
         default=spin_envs.resolve_id(spin_envs.scenario_names()[0]),
         help="spin_envs id (default: the first registered, %(default)s)",
     )
-    parser.add_argument("--sizes", type=int, nargs="+", default=[10, 100, 1000, 10000])
-    parser.add_argument("--mpe2-sizes", type=int, nargs="*", default=[10, 100])
+    parser.add_argument(
+        "--sizes", type=int, nargs="+", default=[10, 100, 1000, 10000], help="swarm sizes N (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--mpe2-sizes", type=int, nargs="*", default=[10, 100], help="N of the mpe2 anchor runs (default: %(default)s)"
+    )
     parser.add_argument("--repeats", type=int, default=5, help="timed blocks per configuration")
     parser.add_argument("--block-seconds", type=float, default=0.4, help="target length of one timed block")
     parser.add_argument(
@@ -296,7 +311,7 @@ def main(argv: list[str] | None = None) -> None:
     print("ms per step, wall clock (process CPU time in brackets), best of the timed blocks")
     print()
     print(
-        "| N | density | arena side | `step_arrays` | dict `step` | mpe2 `simple_spread_v3` | speed-up vs mpe2, wall (arrays / dict) |"
+        "| N | density | arena side | `step_arrays` | dict `step` | mpe2 `simple_spread` | speed-up vs mpe2, wall (arrays / dict) |"
     )
     print("|---:|---|---:|---:|---:|---:|---:|")
     for row in rows:

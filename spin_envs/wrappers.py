@@ -83,6 +83,11 @@ class _ObservationStress(BaseParallelWrapper):
         obs, rewards, terms, truncs, infos = self.env.step(actions)
         return self._apply(obs), rewards, terms, truncs, infos
 
+    def render(self, mode: str | None = None) -> Any:
+        """Render the true state, as :meth:`spin_envs.env.SwarmEnv.render` (``mode`` too, which
+        RLlib's ``ParallelPettingZooEnv.render`` passes); the stress never shows in a frame."""
+        return self.env.render(mode)
+
 
 class GaussianObservationNoise(_ObservationStress):
     """Add zero-mean Gaussian noise of standard deviation ``sigma`` to coordinate entries.

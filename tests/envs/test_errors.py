@@ -319,6 +319,17 @@ def test_render_edge_cases(overrides: dict) -> None:
     assert frame.dtype == np.uint8 and frame.shape == (480, 480, 3)
 
 
+def test_stress_wrappers_render_with_a_mode() -> None:
+    env = spin_envs.make("spin/Tracking-v0", noise_sigma=1.0, dropout_rate=0.2)  # two stacked wrappers
+    env.reset(seed=0)
+    assert env.render() is None  # no render_mode
+    frame = env.render("rgb_array")  # the older signature RLlib calls
+    assert frame.dtype == np.uint8 and frame.ndim == 3
+    np.testing.assert_array_equal(frame, env.unwrapped.render("rgb_array"))
+    with pytest.raises(ValueError, match="mode='bogus' is invalid"):
+        env.render("bogus")
+
+
 def test_render_through_gymnasium_and_none_mode() -> None:
     env = gymnasium.make("spin/Coverage-v0", render_mode="rgb_array")
     env.reset(seed=0)
