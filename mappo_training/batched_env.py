@@ -31,7 +31,12 @@ its action is no longer drowned in the other agents' noise:
 
 Seeding: episode ``j`` (counted over all copies, in reset order) is reset with the
 seed ``episode_seed_base + j``; :meth:`set_seed` sets the base, and
-:attr:`episode_counter` can be set to resume a stream (see ``docs/mappo.md``).
+:attr:`episode_counter` can be set to resume a stream (see ``docs/mappo.md``). A *shard*
+(``shard=(offset, run_copies)``) is the slice ``offset … offset + E − 1`` of a run of
+``run_copies`` copies whose episodes are reset a round at a time (one episode per copy):
+its ``j``-th episode gets the seed the whole run gives to copy ``offset + j mod E`` in round
+``⌊j / E⌋``, so shards on several workers together play exactly the episodes of one env of
+``run_copies`` copies (``mappo_training.distributed``).
 """
 
 from __future__ import annotations
@@ -95,10 +100,18 @@ class BatchedSwarmEnv(EnvBase):
         seed: int | None = None,
         agent_credit: bool = False,
         coverage_credit: str = "difference",
+        shard: tuple[int, int] | None = None,
         **overrides: Any,
     ) -> None:
         if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
             raise ValueError(f"n_envs={n_envs!r} is invalid: expected an integer >= 1")
+        offset, run_copies = shard if shard is not None else (0, n_envs)
+        if not (0 <= offset and offset + n_envs <= run_copies):
+            raise ValueError(
+                f"shard={shard!r} is invalid: expected (offset, run_copies) with 0 <= offset and "
+                f"offset + n_envs <= run_copies (n_envs={n_envs})"
+            )
+        self.shard = (int(offset), int(run_copies))
         super().__init__(batch_size=torch.Size([n_envs]), device="cpu")
         # A one-copy env describes the spaces; the copies themselves live in ``world``.
         self.template: SwarmEnv = spin_envs.make(scenario, **overrides).unwrapped
@@ -162,7 +175,9 @@ class BatchedSwarmEnv(EnvBase):
     def _next_seed(self) -> int | None:
         if self.episode_seed_base is None:
             return None
-        seed = self.episode_seed_base + self.episode_counter
+        offset, run_copies = self.shard
+        rounds, copy = divmod(self.episode_counter, self.n_envs)
+        seed = self.episode_seed_base + rounds * run_copies + offset + copy
         self.episode_counter += 1
         return seed
 
