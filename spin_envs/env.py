@@ -222,13 +222,18 @@ class SwarmEnv(ParallelEnv):
             raise ValueError(f"actions must be a dict keyed by agent, got {type(actions).__name__}")
         if self._needs_reset:
             raise RuntimeError("step() called before reset() or after the episode was truncated; call reset() first")
-        if len(actions) != len(self.agents) or actions.keys() != self._live:
+        # Most callers build the dict from ``env.agents``: same keys, same order, same string
+        # objects, so one list comparison (identity first) replaces the set comparison and
+        # the N lookups.
+        in_order = list(actions) == self.agents
+        if not in_order and (len(actions) != len(self.agents) or actions.keys() != self._live):
             missing = sorted(set(self.agents) - actions.keys(), key=self._sort_key)
             extra = sorted(map(str, actions.keys() - set(self.agents)))
             raise ValueError(f"actions keys do not match the live agents: missing {missing[:10]}, unknown {extra[:10]}")
         try:
             # One conversion of the whole list is several times faster than stacking rows.
-            batch = np.array([actions[a] for a in self.agents], dtype=np.float64)
+            rows = list(actions.values()) if in_order else [actions[a] for a in self.agents]
+            batch = np.array(rows, dtype=np.float64)
         except (ValueError, TypeError):
             batch = None
         if batch is None or batch.shape != (len(self.agents), 5):

@@ -337,3 +337,17 @@ def test_render_through_gymnasium_and_none_mode() -> None:
     plain = spin_envs.make("spin/Coverage-v0")
     plain.reset(seed=0)
     assert plain.render() is None
+
+
+def test_action_dict_order_does_not_matter() -> None:
+    """A dict in another key order, or with equal but distinct key strings, steps the same."""
+    rng = np.random.default_rng(0)
+    a, b = spin_envs.make("spin/MultiGoal-v0", n_agents=80), spin_envs.make("spin/MultiGoal-v0", n_agents=80)
+    a.reset(seed=3)
+    b.reset(seed=3)
+    for _ in range(5):
+        acts = {agent: rng.random(5) for agent in a.agents}
+        shuffled = {"".join(list(k)): acts[k] for k in reversed(a.agents)}  # new string objects, reversed
+        out_a, out_b = a.step(acts), b.step(shuffled)
+        for agent in a.agents:
+            np.testing.assert_array_equal(out_a[0][agent], out_b[0][agent])
