@@ -17,6 +17,8 @@ wrong type, inconsistent or non-finite is refused with :class:`CheckpointError`:
     rng            {"torch": ByteTensor, "numpy": {"bit_generator", "key" (624,) int64 tensor,
                    "pos", "has_gauss", "cached_gaussian"}, "python": random.getstate()}  (train only)
     eval           last evaluation summary (or None)
+    validated_n    optional [low, high]: the swarm sizes the policy was scored on and is meant for
+                   (absent: [n_agents, n_agents]); outside it a policy warns (OutOfRangeWarning)
 
 Format 1 differs only in the training checkpoints, which kept the numpy RNG state as a
 numpy object that a safe read refuses; its policy checkpoints (the shipped ones) are the
@@ -35,6 +37,7 @@ import pickle
 import random
 import re
 import tempfile
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -58,6 +61,18 @@ _MT_KEY = 624
 
 class CheckpointError(ValueError):
     """A checkpoint file is missing, unsafe, corrupt, truncated, inconsistent, or for another env."""
+
+
+class OutOfRangeWarning(UserWarning):
+    """A policy runs at a swarm size or in an arena it was not validated on (it runs, unvouched for)."""
+
+
+def validated_range(payload: Mapping[str, Any]) -> tuple[int, int]:
+    """``(low, high)``: the swarm sizes a checkpoint was validated on (its training ``N`` if it names none)."""
+    rng = payload.get("validated_n")
+    if rng is None:
+        return int(payload["n_agents"]), int(payload["n_agents"])
+    return int(rng[0]), int(rng[1])
 
 
 # ----------------------------------------------------------------------------- RNG states
@@ -218,6 +233,11 @@ def validate_payload(payload: Any, where: str) -> dict[str, Any]:
             raise _fail(where, "optimizer is not an optimiser state dict (state, param_groups)")
         _check_tensors(optimizer, where, "optimizer")
         _check_rng(payload["rng"], where)
+    rng = payload.get("validated_n")
+    if rng is not None and not (
+        isinstance(rng, (list, tuple)) and len(rng) == 2 and _is_int(rng[0], 1) and _is_int(rng[1], rng[0])
+    ):
+        raise _fail(where, f"validated_n={rng!r}, expected [low, high] with integers 1 <= low <= high")
     if payload.get("eval") is not None and not isinstance(payload["eval"], Mapping):
         raise _fail(where, f"eval is a {type(payload['eval']).__name__}, expected a dict or None")
     return payload
@@ -312,8 +332,20 @@ def check_compatible(
     obs_dim: int,
     where: str = "checkpoint",
     allow_other_n: bool = False,
+    arena_size: float | None = None,
 ) -> None:
-    """Refuse a checkpoint for another scenario, ``N`` or observation size.
+    """Refuse a checkpoint for another scenario or observation size; warn outside its validated ``N`` or arena.
+
+    The actor shares its parameters across agents and the critic pools over them, so a policy
+    runs at any ``N``; outside :func:`validated_range` (or in another arena than its training
+    one) nobody has measured how well, which an :class:`OutOfRangeWarning` says.
+
+    Args:
+        payload: A validated checkpoint.
+        scenario, n_agents, obs_dim: The env the policy is about to act in.
+        where: What the checkpoint is, for messages.
+        allow_other_n: The caller knowingly runs it outside its validated range: no warning.
+        arena_size: The env's arena side; ``None`` skips the arena check.
 
     Raises:
         CheckpointError: naming what the checkpoint was trained on and what was asked for.
@@ -323,14 +355,36 @@ def check_compatible(
         raise CheckpointError(f"{where} was trained on {trained}, not on scenario {scenario!r}")
     if payload["obs_dim"] != obs_dim:
         raise CheckpointError(f"{where} was trained on {trained}: observation size {obs_dim} does not match")
-    if payload["n_agents"] != n_agents and not allow_other_n:
-        raise CheckpointError(
-            f"{where} was trained on {trained}, not on N={n_agents}; the actor shares parameters across agents, "
-            "so pass allow_other_n=True to run it at another N anyway"
+    if allow_other_n:
+        return
+    low, high = validated_range(payload)
+    if not low <= n_agents <= high:
+        warnings.warn(
+            f"{where} was trained on {trained} and validated on N = {low} … {high}, not on N={n_agents}: "
+            "it runs (its parameters do not depend on N), but its quality there is unmeasured",
+            OutOfRangeWarning,
+            stacklevel=3,
+        )
+    trained_arena = float(payload["env_info"]["arena_size"])
+    if arena_size is not None and float(arena_size) != trained_arena:
+        warnings.warn(
+            f"{where} was trained in arena_size={trained_arena:g}, not {float(arena_size):g}: it runs, "
+            "but its quality there is unmeasured",
+            OutOfRangeWarning,
+            stacklevel=3,
         )
 
 
-def policy_payload(train_payload: dict[str, Any]) -> dict[str, Any]:
-    """The small, actor-only checkpoint shipped in the package, from a training checkpoint."""
+def policy_payload(train_payload: dict[str, Any], validated_n: tuple[int, int] | None = None) -> dict[str, Any]:
+    """The small, actor-only checkpoint shipped in the package, from a training (or policy) checkpoint.
+
+    Args:
+        train_payload: The checkpoint to take the actor from.
+        validated_n: ``(low, high)``, the swarm sizes the policy was scored on; ``None`` keeps none
+            (then only its training ``N`` counts as validated).
+    """
     keep = ("scenario", "n_agents", "obs_dim", "env_info", "config", "actor", "iteration", "frames", "eval")
-    return {**{k: train_payload.get(k) for k in keep}, "kind": "policy"}
+    out = {**{k: train_payload.get(k) for k in keep}, "kind": "policy"}
+    if validated_n is not None:
+        out["validated_n"] = [int(validated_n[0]), int(validated_n[1])]
+    return out

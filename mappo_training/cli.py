@@ -38,6 +38,19 @@ def _parse_set(items: list[str]) -> dict[str, Any]:
     return out
 
 
+def _parse_range(text: str | None) -> tuple[int, int] | None:
+    if text is None:
+        return None
+    low, sep, high = text.partition(":")
+    try:
+        pair = (int(low), int(high)) if sep else None
+    except ValueError:
+        pair = None
+    if pair is None or not 1 <= pair[0] <= pair[1]:
+        raise ValueError(f"--validated-n {text!r} is invalid: expected LOW:HIGH with integers 1 <= LOW <= HIGH")
+    return pair
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="spin-mappo-train",
@@ -89,12 +102,35 @@ def build_parser() -> argparse.ArgumentParser:
         "--export", type=Path, default=None, help="at the end, write the small actor-only policy checkpoint here"
     )
     parser.add_argument(
+        "--validated-n",
+        default=None,
+        metavar="LOW:HIGH",
+        help="with --export: the swarm sizes the policy was scored on, recorded in the file; outside them "
+        "MappoPolicy warns (default: the training N only)",
+    )
+    parser.add_argument(
         "--snapshots",
         type=int,
         default=None,
         metavar="K",
         help="keep K policy-only snapshots along the run, at the iterations closest to k/K of the budget, in "
         "OUT/snapshots/frames_{frames:09d}.pt (default 0: none)",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="where to collect: local (this process) or ray (Ray workers, each stepping n_envs / workers copies, "
+        "TorchRL's RayCollector; docs/mappo.md) (default: local)",
+    )
+    parser.add_argument(
+        "--workers", type=int, default=2, help="with --backend ray: Ray workers; must divide n_envs (default: 2)"
+    )
+    parser.add_argument(
+        "--address",
+        default=None,
+        metavar="ADDR",
+        help="with --backend ray: a running Ray cluster's address (default: start a local Ray instance)",
     )
     parser.add_argument("--no-progress", action="store_true", help="hide the tqdm progress bar")
     return parser
@@ -120,6 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         overrides = _parse_set(args.set)
+        validated_n = _parse_range(args.validated_n)
     except ValueError as err:
         parser.error(str(err))  # exits with status 2
     given = {"total_frames": args.frames, "seed": args.seed, "n_agents": args.n_agents, "snapshots": args.snapshots}
@@ -134,8 +171,18 @@ def main(argv: list[str] | None = None) -> int:
             print(f"spin-mappo-train: {err}", file=sys.stderr)
             return 1
     try:
-        config = TrainConfig.from_dict({**fields, **given})
+        if args.resume:
+            config = TrainConfig.from_dict({**fields, **given})
+        else:  # a new run starts from the scenario's defaults
+            config = TrainConfig.for_scenario(args.scenario, **given)
     except (TypeError, ValueError) as err:
+        print(f"spin-mappo-train: {err}", file=sys.stderr)
+        return 2
+    from mappo_training.distributed import check_backend
+
+    try:
+        check_backend(args.backend, args.workers, config.n_envs)
+    except ValueError as err:
         print(f"spin-mappo-train: {err}", file=sys.stderr)
         return 2
     # torch is imported only now for a new run, so that --help and config errors are instant.
@@ -143,7 +190,15 @@ def main(argv: list[str] | None = None) -> int:
     from mappo_training.trainer import RunFolderError, train
 
     try:
-        summary = train(config, args.out, resume=args.resume, progress=not args.no_progress)
+        summary = train(
+            config,
+            args.out,
+            resume=args.resume,
+            progress=not args.no_progress,
+            backend=args.backend,
+            workers=args.workers,
+            address=args.address,
+        )
         if args.resume and summary["start_iteration"] == summary["iteration"]:
             print(
                 f"spin-mappo-train: {args.out} has already done its {summary['frames']} frames: nothing to train "
@@ -152,7 +207,7 @@ def main(argv: list[str] | None = None) -> int:
             )
         if args.export is not None:
             payload = load_checkpoint(args.out / "checkpoint.pt")
-            save_checkpoint(policy_payload(payload), args.export)
+            save_checkpoint(policy_payload(payload, validated_n), args.export)
     except RunFolderError as err:
         print(f"spin-mappo-train: {err}", file=sys.stderr)
         return 2

@@ -16,8 +16,22 @@ EVAL_SEEDS = (100, 101, 102, 103, 104)
 COVERAGE_CREDITS = ("difference", "centroid")
 
 #: Actor inputs beyond the env's observation (``TrainConfig.actor_features``): name → extra
-#: dimensions per agent (``networks.CentroidFeature`` builds ``"centroid"``).
-ACTOR_FEATURES = {"none": 0, "centroid": 2}
+#: dimensions per agent (``networks.CentroidFeature`` builds ``"centroid"``;
+#: ``networks.NearestFirstTargets`` reorders the target slots for ``"nearest_first"``).
+ACTOR_FEATURES = {"none": 0, "centroid": 2, "nearest_first": 0}
+
+#: The swarm sizes each shipped policy (``mappo_training/checkpoints/{scenario}.pt``) was validated on
+#: in the 100 × 100 arena, the ``validated_n`` its file records (a test keeps the two equal); kept here
+#: too so that the leaderboard plans MAPPO's cells without importing torch.
+SHIPPED_VALIDATED_N: dict[str, tuple[int, int]] = {
+    "tracking": (10, 100),
+    "coverage": (10, 100),
+    "multi_goal": (10, 100),
+}
+
+#: Per-scenario defaults on top of :class:`TrainConfig`'s (``TrainConfig.for_scenario``, and so
+#: ``spin-mappo-train``): Multi-Goal's actor sees its goals nearest first.
+SCENARIO_DEFAULTS: dict[str, dict[str, Any]] = {"multi_goal": {"actor_features": "nearest_first"}}
 
 #: Training episode ``j`` is reset with ``(seed + 1) * TRAIN_SEED_STRIDE + j``.
 TRAIN_SEED_STRIDE = 10**6
@@ -44,13 +58,13 @@ class TrainConfig:
     n_agents: int = 10
     """Number of agents ``N``; the shared actor is trained for this ``N``."""
 
-    total_frames: int = 600_000
+    total_frames: int = 230_400
     """Team frames (env steps of one copy) to collect in total; rounded up to whole iterations."""
 
     seed: int = 0
     """Run seed: torch RNG and training episode seeds ``(seed + 1)·10⁶ + j`` (never an evaluation seed)."""
 
-    n_envs: int = 16
+    n_envs: int = 32
     """Env copies ``E`` stepped together inside one batched TorchRL env."""
 
     max_cycles: int = 120
@@ -59,16 +73,16 @@ class TrainConfig:
     ppo_epochs: int = 4
     """Passes of PPO over each collected batch."""
 
-    minibatch_frames: int = 384
+    minibatch_frames: int = 480
     """Team frames per minibatch (``× n_agents`` agent samples)."""
 
-    lr: float = 5e-4
+    lr: float = 1e-3
     """Adam learning rate (actor and critic)."""
 
     anneal_lr: bool = True
     """Decay the learning rate linearly to 10% of ``lr`` over ``total_frames``."""
 
-    gamma: float = 0.99
+    gamma: float = 0.95
     """Discount factor."""
 
     gae_lambda: float = 0.95
@@ -102,25 +116,30 @@ class TrainConfig:
     the reward lattice: the direction of Lloyd's descent of the coverage cost)."""
 
     actor_features: str = "none"
-    """Inputs of the shared actor beyond the env's observation: ``"none"``, or ``"centroid"``, the
+    """Inputs of the shared actor beyond the env's observation: ``"none"``; ``"centroid"``, the
     vector to the agent's Voronoi-cell centroid computed from the broadcast positions
-    (``networks.CentroidFeature``; the Coverage checkpoint uses it)."""
+    (``networks.CentroidFeature``; the Coverage checkpoint uses it); or ``"nearest_first"``, the
+    observation's target slots reordered nearest first (``networks.NearestFirstTargets``; the
+    Multi-Goal checkpoint uses it, and :func:`scenario_defaults` makes it Multi-Goal's default)."""
 
     horizon_is_terminal: bool = True
     """Treat the fixed horizon as terminal in GAE: the critic sees ``t / T`` in ``state()``, so the
     horizon is part of the MDP and there is nothing to bootstrap past it."""
 
-    actor_cells: int = 128
+    actor_cells: int = 64
     """Width of the shared actor's hidden layers."""
 
     actor_depth: int = 2
     """Hidden layers of the actor."""
 
-    critic_cells: int = 256
+    critic_cells: int = 64
     """Width of the centralised critic's hidden layers."""
 
     critic_depth: int = 2
     """Hidden layers of the critic."""
+
+    critic_pool_cells: int = 32
+    """Width of the critic's per-agent embedding, pooled (mean and max over agents) into its team features."""
 
     zero_init_mean: bool = False
     """Start the actor's mean action at 0.5 on every component (zero acceleration) by zeroing the
@@ -157,6 +176,7 @@ class TrainConfig:
             "actor_depth",
             "critic_cells",
             "critic_depth",
+            "critic_pool_cells",
             "checkpoint_every",
             "eval_every",
         ):
@@ -236,6 +256,11 @@ class TrainConfig:
     def train_seed_base(self) -> int:
         """Seed of training episode 0; episode ``j`` uses ``train_seed_base + j``."""
         return (self.seed + 1) * TRAIN_SEED_STRIDE
+
+    @classmethod
+    def for_scenario(cls, scenario: str, **overrides: Any) -> TrainConfig:
+        """The config for ``scenario``: the field defaults, then :data:`SCENARIO_DEFAULTS`, then ``overrides``."""
+        return cls.from_dict({"scenario": scenario, **SCENARIO_DEFAULTS.get(scenario, {}), **overrides})
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (for checkpoints and logs)."""

@@ -16,12 +16,14 @@ every agent's observation the vector from it to the centroid of its Voronoi cell
 state the Lloyd controller reads: the descent direction of the coverage cost, which the
 shared MLP cannot derive from its own local observation.
 
-Critic: ``state (…, S) → features → MLP → V (…, 1)``, broadcast to every agent
-``(…, N, 1)`` (one team value, as in the paper's MAPPO baseline; docs/mappo.md). The features are the scaled state plus every
-agent's position relative to every target (``N·M·2``), which the critic would
-otherwise have to learn to subtract. With ``per_agent=True`` (agent credit, see
-``TrainConfig.agent_credit``) the shared MLP instead takes ``[features, own scaled
-observation]`` per agent and returns one value per agent.
+Critic (:class:`CriticNet`): centralised on ``state()``, and independent of ``N``: each
+agent's position, velocity and offsets to every target are embedded by one shared layer,
+and the team enters the value MLP as the mean and max of those embeddings over agents
+(with the targets and ``t/T``), so one critic trains at one ``N`` and runs at another.
+Without agent credit it returns one team value broadcast to every agent ``(…, N, 1)`` (as
+in the paper's MAPPO baseline; docs/mappo.md); with ``per_agent=True`` (agent credit, see
+``TrainConfig.agent_credit``) the MLP also takes the agent's own embedding and scaled
+observation and returns one value per agent.
 """
 
 from __future__ import annotations
@@ -88,6 +90,28 @@ class CentroidFeature(nn.Module):
         return torch.cat([obs, torch.where(mass > 0, centroid - x, torch.zeros_like(x))], dim=-1)
 
 
+class NearestFirstTargets(nn.Module):
+    """Reorder every agent's target slots nearest first: ``(…, N, obs_dim) → (…, N, obs_dim)``.
+
+    The env lists the ``M`` relative targets in target order, so a shared actor must learn an
+    argmin over ``M`` vectors to head for the nearest one; sorted (stable, ties to the lower
+    index) the nearest is always slot 0 and the rest follow by distance. Nothing is added: the
+    input is a permutation of the agent's own observation.
+    """
+
+    def __init__(self, n_targets: int, k_max: int) -> None:
+        super().__init__()
+        lay = observation_layout(n_targets, k_max)["targets"]
+        self.start, self.n_targets = lay.start, n_targets
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        lo, hi = self.start, self.start + 2 * self.n_targets
+        targets = obs[..., lo:hi].unflatten(-1, (self.n_targets, 2))  # (…, N, M, 2)
+        order = torch.argsort(targets.square().sum(-1), dim=-1, stable=True)  # (…, N, M)
+        ranked = torch.gather(targets, -2, order.unsqueeze(-1).expand_as(targets)).flatten(-2)
+        return torch.cat([obs[..., :lo], ranked, obs[..., hi:]], dim=-1)
+
+
 def feature_lattice(n_agents: int) -> int:
     """Grid points per axis for :class:`CentroidFeature`: 32, or ``⌈8√N⌉`` (~64 per cell) if more."""
     return max(32, math.ceil(8 * math.sqrt(n_agents)))
@@ -112,43 +136,66 @@ def observation_scaling(env_info: dict[str, Any], features: str = "none") -> tup
 
 
 class CriticNet(nn.Module):
-    """``state (…, S) → V (…, N, 1)``, the same value for every agent.
+    """``state (…, S)`` (+ own observations ``(…, N, obs_dim)``) ``→ V (…, N, 1)``, for any ``N``.
 
-    ``state`` layout (``SwarmEnv.state``): positions ``2N``, velocities ``2N``,
-    targets ``2M``, ``t / T``.
+    ``state`` layout (``SwarmEnv.state``): positions ``2N``, velocities ``2N``, targets
+    ``2M``, ``t / T``; ``N`` is read from its length, so the parameters do not depend on it.
+    Every agent becomes a token ``[position, velocity, every target relative to it]``
+    ``(…, N, 4 + 2M)`` (scaled), embedded by a shared layer ``(…, N, pool_cells)``; the team is
+    summarised by the mean and the max of the embeddings over agents (permutation-invariant and
+    of fixed size at every ``N``). The value MLP reads ``[mean, max, scaled targets, t/T]``, plus,
+    with ``per_agent=True``, the agent's own embedding and scaled observation, one value per agent;
+    without it one team value, broadcast to every agent.
     """
 
-    def __init__(self, env_info: dict[str, Any], cells: int, depth: int, per_agent: bool = False) -> None:
+    def __init__(
+        self, env_info: dict[str, Any], cells: int, depth: int, per_agent: bool = False, pool_cells: int = 64
+    ) -> None:
         super().__init__()
         self.per_agent = per_agent
-        n, m, size = env_info["n_agents"], env_info["n_targets"], env_info["arena_size"]
-        self.n_agents, self.n_targets = n, m
-        s_dim = 4 * n + 2 * m + 1
-        offset = np.concatenate([np.full(2 * n, size / 2), np.zeros(2 * n), np.full(2 * m, size / 2), [0.0]])
-        scale = np.concatenate(
-            [np.full(2 * n, size / 2), np.full(2 * n, env_info["max_speed"]), np.full(2 * m, size / 2), [1.0]]
-        )
-        self.scale_state = FixedScale(offset, scale)
+        m, size = env_info["n_targets"], env_info["arena_size"]
+        self.n_targets = m
+        self.half = size / 2.0
+        self.max_speed = float(env_info["max_speed"])
         self.rel_scale = size / 4.0
-        own = env_info["obs_dim"] if per_agent else 0
+        self.embed = nn.Sequential(nn.Linear(4 + 2 * m, pool_cells), nn.Tanh())
+        own = env_info["obs_dim"] + pool_cells if per_agent else 0
         self.scale_obs = FixedScale(*observation_scaling(env_info)) if per_agent else None
         self.mlp = MLP(
-            in_features=s_dim + 2 * n * m + own, out_features=1, depth=depth, num_cells=cells, activation_class=nn.Tanh
+            in_features=2 * pool_cells + 2 * m + 1 + own,
+            out_features=1,
+            depth=depth,
+            num_cells=cells,
+            activation_class=nn.Tanh,
         )
 
+    def n_agents_of(self, state: torch.Tensor) -> int:
+        """``N`` from the state's length ``4N + 2M + 1``."""
+        n, rest = divmod(state.shape[-1] - 2 * self.n_targets - 1, 4)
+        if rest or n < 1:
+            raise ValueError(
+                f"state of size {state.shape[-1]} is invalid: expected 4N + 2M + 1 with M={self.n_targets}, N >= 1"
+            )
+        return n
+
     def forward(self, state: torch.Tensor, obs: torch.Tensor | None = None) -> torch.Tensor:
-        n, m = self.n_agents, self.n_targets
-        pos = state[..., : 2 * n].unflatten(-1, (n, 1, 2))
-        tgt = state[..., 4 * n : 4 * n + 2 * m].unflatten(-1, (1, m, 2))
-        rel = ((tgt - pos) / self.rel_scale).flatten(-3)
-        features = torch.cat([self.scale_state(state), rel], dim=-1)
-        if self.scale_obs is not None:  # per_agent
-            if obs is None:
-                raise ValueError("obs=None is invalid for a per-agent critic: expected observations (…, N, obs_dim)")
-            features = features.unsqueeze(-2).expand(*features.shape[:-1], n, features.shape[-1])
-            return self.mlp(torch.cat([features, self.scale_obs(obs)], dim=-1))
-        value = self.mlp(features)
-        return value.unsqueeze(-2).expand(*value.shape[:-1], n, 1)
+        n, m = self.n_agents_of(state), self.n_targets
+        pos = state[..., : 2 * n].unflatten(-1, (n, 2))  # (…, N, 2)
+        vel = state[..., 2 * n : 4 * n].unflatten(-1, (n, 2))
+        tgt = state[..., 4 * n : 4 * n + 2 * m].unflatten(-1, (m, 2))  # (…, M, 2)
+        rel = (tgt.unsqueeze(-3) - pos.unsqueeze(-2)).flatten(-2) / self.rel_scale  # (…, N, 2M)
+        tokens = torch.cat([(pos - self.half) / self.half, vel / self.max_speed, rel], dim=-1)
+        emb = self.embed(tokens)  # (…, N, pool_cells)
+        team = torch.cat(
+            [emb.mean(-2), emb.amax(-2), ((tgt - self.half) / self.half).flatten(-2), state[..., -1:]], dim=-1
+        )
+        if self.scale_obs is None:
+            value = self.mlp(team)
+            return value.unsqueeze(-2).expand(*value.shape[:-1], n, 1)
+        if obs is None:
+            raise ValueError("obs=None is invalid for a per-agent critic: expected observations (…, N, obs_dim)")
+        team = team.unsqueeze(-2).expand(*team.shape[:-1], n, team.shape[-1])
+        return self.mlp(torch.cat([team, emb, self.scale_obs(obs)], dim=-1))
 
 
 def actor_net(
@@ -161,7 +208,8 @@ def actor_net(
 ) -> nn.Sequential:
     """``obs (…, N, obs_dim) → (loc, scale)``; ``n_agents`` may differ from training (shared parameters).
 
-    ``features``: a key of :data:`ACTOR_FEATURES`; ``"centroid"`` puts a :class:`CentroidFeature` first.
+    ``features``: a key of :data:`ACTOR_FEATURES`; ``"centroid"`` puts a :class:`CentroidFeature` first,
+    ``"nearest_first"`` a :class:`NearestFirstTargets`.
     """
     if features not in ACTOR_FEATURES:
         raise ValueError(f"features={features!r} is invalid: expected one of {list(ACTOR_FEATURES)}")
@@ -169,6 +217,8 @@ def actor_net(
     front: list[nn.Module] = []
     if features == "centroid":
         front.append(CentroidFeature(env_info["arena_size"], feature_lattice(n)))
+    elif features == "nearest_first":
+        front.append(NearestFirstTargets(env_info["n_targets"], env_info["k_max"]))
     return nn.Sequential(
         *front,
         FixedScale(*observation_scaling(env_info, features)),
@@ -212,10 +262,13 @@ def make_actor(net: nn.Module) -> ProbabilisticActor:
     )
 
 
-def make_critic(env_info: dict[str, Any], cells: int, depth: int, per_agent: bool = False) -> TensorDictModule:
+def make_critic(
+    env_info: dict[str, Any], cells: int, depth: int, per_agent: bool = False, pool_cells: int = 64
+) -> TensorDictModule:
     """The centralised critic as a module ``"state" (+ own observation) → ("agents", "state_value")``."""
     in_keys: list[Any] = ["state", OBS_KEY] if per_agent else ["state"]
-    return TensorDictModule(CriticNet(env_info, cells, depth, per_agent), in_keys=in_keys, out_keys=[VALUE_KEY])
+    net = CriticNet(env_info, cells, depth, per_agent, pool_cells)
+    return TensorDictModule(net, in_keys=in_keys, out_keys=[VALUE_KEY])
 
 
 def deterministic_action(net: nn.Module, obs: torch.Tensor) -> torch.Tensor:

@@ -6,8 +6,11 @@ deterministic (mean) action ``(tanh(loc) + 1) / 2``, or a sample with
 (:meth:`behaviour_distribution` returns ``None``), so the evaluator scores its policy
 entropy on the action normalised to sum 1 (the rule for policies without one, docs/leaderboard.md).
 
-Shipped checkpoints (``mappo_training/checkpoints/{scenario}.pt``) were trained at
-``N = 10``; see ``docs/mappo.md`` for the commands that produced them.
+Shipped checkpoints (``mappo_training/checkpoints/{scenario}.pt``) name the swarm sizes they
+were validated on (``validated_n``, N = 10 … 100 in the 100 × 100 arena); the actor's
+parameters are shared across agents, so a policy runs at any ``N``, and outside that range
+(or in another arena) it warns with an :class:`~mappo_training.checkpoint.OutOfRangeWarning`
+instead of refusing. See ``docs/mappo.md`` for the commands that produced them.
 """
 
 from __future__ import annotations
@@ -23,14 +26,18 @@ from numpy.typing import NDArray
 
 from mappo_training.checkpoint import (
     CheckpointError,
+    OutOfRangeWarning,
     check_compatible,
     load_checkpoint,
     load_module_state,
     validate_payload,
+    validated_range,
 )
 from mappo_training.config import TrainConfig
 from mappo_training.networks import actor_net, deterministic_action
 from spin_policies.base import PolicyContext, stack_observations, to_action_dict
+
+__all__ = ["MappoPolicy", "MappoPolicyConfig", "OutOfRangeWarning", "shipped_checkpoint"]
 
 
 def shipped_checkpoint(scenario: str) -> Path:
@@ -51,8 +58,9 @@ class MappoPolicyConfig:
     Attributes:
         checkpoint: A checkpoint file; ``None`` takes the shipped one for the env's scenario.
         deterministic: Act with the mean action (the evaluation mode); else sample.
-        allow_other_n: Run an actor trained at another ``N`` (its parameters are shared across
-            agents, so it accepts any ``N``; its quality there is not what it was trained for).
+        allow_other_n: Run the actor outside the ``N`` range (and arena) its checkpoint was
+            validated on without the :class:`OutOfRangeWarning` it otherwise gives (it runs at any
+            ``N`` either way: its parameters are shared across agents).
     """
 
     checkpoint: str | None = None
@@ -72,7 +80,11 @@ class MappoPolicy:
 
     Raises:
         CheckpointError: if the checkpoint is invalid (see :func:`~mappo_training.checkpoint.validate_payload`),
-            its weights do not fit its config, or it is for another scenario, ``N`` or observation size.
+            its weights do not fit its config, or it is for another scenario or observation size.
+
+    Warns:
+        OutOfRangeWarning: if ``context`` has an ``N`` outside the checkpoint's validated range or
+            another arena size than its training one (unless ``allow_other_n``).
     """
 
     def __init__(
@@ -103,9 +115,9 @@ class MappoPolicy:
             context.obs_dim,
             where=source,
             allow_other_n=self.config.allow_other_n,
+            arena_size=context.arena_size,
         )
-        if context.arena_size != info["arena_size"] and not self.config.allow_other_n:
-            raise CheckpointError(f"{source} was trained in arena_size={info['arena_size']}, not {context.arena_size}")
+        self.validated_n = validated_range(payload)
         self.context = context
         self.source = source
         train_cfg = TrainConfig.from_dict(payload["config"])

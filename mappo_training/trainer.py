@@ -24,7 +24,6 @@ from typing import Any
 
 import torch
 from tensordict.nn import set_composite_lp_aggregate
-from torchrl.collectors import Collector
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
 from mappo_training.batched_env import BatchedSwarmEnv
@@ -39,6 +38,7 @@ from mappo_training.checkpoint import (
     save_checkpoint,
 )
 from mappo_training.config import TrainConfig
+from mappo_training.distributed import check_backend, make_collector
 from mappo_training.evaluate import evaluate_net
 from mappo_training.networks import (
     ACTION_KEY,
@@ -67,6 +67,8 @@ TRAIN_FIELDS = (
     "clip_fraction",
     "lr",
     "frames_per_s",
+    "collect_s",
+    "update_s",
 )
 EVAL_FIELDS = (
     "iteration",
@@ -113,7 +115,13 @@ class Trainer:
         if cfg.zero_init_mean:
             zero_loc_outputs(self.actor_net)
         self.actor = make_actor(self.actor_net)
-        self.critic = make_critic(self.env_info, cfg.critic_cells, cfg.critic_depth, per_agent=cfg.agent_credit)
+        self.critic = make_critic(
+            self.env_info,
+            cfg.critic_cells,
+            cfg.critic_depth,
+            per_agent=cfg.agent_credit,
+            pool_cells=cfg.critic_pool_cells,
+        )
         self.loss = ClipPPOLoss(
             self.actor,
             self.critic,
@@ -250,13 +258,23 @@ class Trainer:
             self.actor_net, cfg.scenario, cfg.eval_seeds, n_agents=cfg.n_agents, max_cycles=cfg.max_cycles
         )
 
-    def run(self, progress: bool = True, stop_after_iterations: int | None = None) -> dict[str, Any]:
+    def run(
+        self,
+        progress: bool = True,
+        stop_after_iterations: int | None = None,
+        backend: str = "local",
+        workers: int = 2,
+        address: str | None = None,
+    ) -> dict[str, Any]:
         """Train until ``total_frames``; returns the summary.
 
         Args:
             progress: Show a tqdm bar.
             stop_after_iterations: Stop after this many iterations of this call without a
                 final checkpoint, as if the process had been killed (for tests).
+            backend: Where to collect: ``"local"`` or ``"ray"`` (see :mod:`mappo_training.distributed`).
+            workers: Ray workers, each stepping ``n_envs / workers`` copies (``ray`` only).
+            address: A Ray cluster's address (``ray`` only); ``None`` starts a local Ray instance.
         """
         from tqdm import tqdm
 
@@ -276,18 +294,22 @@ class Trainer:
         summary: dict[str, Any] = {}
         if remaining > 0:
             rng_state = torch.get_rng_state()
-            collector = Collector(
+            collector = make_collector(
                 self.env,
                 self.actor,
-                frames_per_batch=cfg.frames_per_batch,
-                total_frames=remaining * cfg.frames_per_batch,
-                auto_register_policy_transforms=False,
+                cfg,
+                remaining * cfg.frames_per_batch,
+                self.iteration,
+                backend=backend,
+                workers=workers,
+                address=address,
             )
             torch.set_rng_state(rng_state)  # building the collector must not shift the run's RNG stream
             snapshot_at = set(cfg.snapshot_iterations)
             tick = time.perf_counter()
             done_here = 0
             for data in collector:
+                collected = time.perf_counter()
                 reward = data.get(("next", "agents", "reward"))[..., 0].mean(-1)  # the team reward
                 episode_return, final_reward = float(reward.sum(-1).mean()), float(reward[:, -1].mean())
                 lr = self._lr_at(self.frames)
@@ -296,6 +318,7 @@ class Trainer:
                 self.prepare_batch(data)
                 stats = self._update(data)
                 collector.update_policy_weights_()
+                updated = time.perf_counter()
                 self.iteration += 1
                 self.frames += cfg.frames_per_batch
                 now = time.perf_counter()
@@ -310,6 +333,8 @@ class Trainer:
                         **stats,
                         "lr": lr,
                         "frames_per_s": cfg.frames_per_batch / max(now - tick, 1e-9),
+                        "collect_s": collected - tick,
+                        "update_s": updated - collected,
                     }
                 )
                 last = self.iteration == cfg.n_iterations
@@ -410,6 +435,9 @@ def train(
     resume: bool = False,
     progress: bool = True,
     stop_after_iterations: int | None = None,
+    backend: str = "local",
+    workers: int = 2,
+    address: str | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) a MAPPO run.
 
@@ -420,6 +448,8 @@ def train(
         resume: Continue from ``out_dir/checkpoint.pt`` (its iteration, optimiser and RNG states).
         progress: Show a tqdm bar.
         stop_after_iterations: See :meth:`Trainer.run`.
+        backend, workers, address: Where to collect (see :meth:`Trainer.run`); not part of the
+            run's config, so a run may be resumed on another backend.
 
     Raises:
         RunFolderError: before anything is written, for a fresh run into a non-empty folder, or
@@ -427,6 +457,7 @@ def train(
         CheckpointError: on resume, if the checkpoint is missing, unsafe, corrupt or for another env.
     """
     out = Path(out_dir)
+    check_backend(backend, workers, config.n_envs)
     if resume:
         payload = load_checkpoint(out / CHECKPOINT_NAME)
         saved = TrainConfig.from_dict(payload["config"])
@@ -435,4 +466,10 @@ def train(
     else:
         _require_empty(out)
         trainer = Trainer(config, out)
-    return trainer.run(progress=progress, stop_after_iterations=stop_after_iterations)
+    return trainer.run(
+        progress=progress,
+        stop_after_iterations=stop_after_iterations,
+        backend=backend,
+        workers=workers,
+        address=address,
+    )

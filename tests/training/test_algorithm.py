@@ -183,6 +183,9 @@ FINGERPRINT_CONFIG = TrainConfig(
     minibatch_frames=16,  # 3 minibatches × 2 epochs × 3 iterations: 18 Adam steps, annealed lr
     actor_cells=16,
     critic_cells=16,
+    critic_pool_cells=8,
+    lr=1e-3,
+    gamma=0.95,
     max_grad_norm=0.5,  # the actor's raw gradient norms here are 0.4-0.7: the clip acts on some steps
     total_frames=3 * 48,
     checkpoint_every=3,
@@ -198,12 +201,12 @@ FINGERPRINT_CONFIG = TrainConfig(
 # after checking that the change is intended, run this test and paste the "got" values from its
 # failure message.
 PINNED_FINGERPRINT = {
-    "actor_sum": 1.95517122,
-    "actor_sumsq": 15.29536439,
-    "actor_cos": 1.32027938,
-    "critic_sum": -4.32070656,
-    "critic_sumsq": 11.33478021,
-    "critic_cos": -1.39622916,
+    "actor_sum": 1.77291364,
+    "actor_sumsq": 15.26384821,
+    "actor_cos": 1.40401316,
+    "critic_sum": -3.67355911,
+    "critic_sumsq": 14.54492293,
+    "critic_cos": -0.62588493,
 }
 
 
