@@ -104,7 +104,7 @@ def add_arguments(name: str, p: argparse.ArgumentParser) -> None:
             type=_checked(validate_policy_name),
             metavar="P",
             help=f"built-in names or module:factory (default: {' '.join(DEFAULT_POLICIES)}, leaving out with a "
-            "note any that cannot be built for a cell, e.g. mappo at N != 10)",
+            "note any that cannot be built for a cell, e.g. mappo without a checkpoint)",
         )
         p.add_argument(
             "--trials", type=_at_least(1), default=5, metavar="K", help="timed episodes per cell (default: 5)"

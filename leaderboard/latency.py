@@ -310,7 +310,7 @@ def run_latency(
 ) -> tuple[list[dict[str, Any]], list[str]]:
     """Measure every cell of ``cfg`` and write the outputs of the module docstring into ``out``.
 
-    A default policy that cannot be built for a cell (MAPPO at N != 10) is left out with a
+    A default policy that cannot be built for a cell (MAPPO without a checkpoint) is left out with a
     note (see :func:`plan`); a policy named explicitly that fails is reported as a failed cell.
 
     Returns:

@@ -10,8 +10,8 @@ Coverage's anchors, MultiGoal's goals and Tracking's path scale with it. For eve
    after one untimed step (caches, compilation), in CPU and wall time, and reads the
    process's resident memory. A cell whose probe runs out of memory (``--memory-limit``),
    takes longer than ``--step-limit`` CPU seconds per step, does not finish, or cannot build
-   its controller is **skipped**, with the reason in the table; MAPPO is left out wherever
-   its checkpoints were not trained at that N;
+   its controller is **skipped**, with the reason in the table; MAPPO runs at every N (its
+   shipped checkpoints are validated on N = 10 … 100 and warn outside that range);
 2. the cell's **episodes** run through the one evaluator (:func:`leaderboard.parallel.run_sweep`,
    ``--workers`` processes or ``--backend ray``), resumable like every study: the records'
    key holds the arena side;

@@ -8,7 +8,7 @@ cell's env and controller, takes one untimed step (imports, compilation, caches)
 the env was built, ``step_memory_bytes`` the peak of the timed steps above that (``VmHWM``,
 reset through ``/proc/self/clear_refs``). A cell is skipped, with the reason, when its probe
 runs out of memory, takes more than ``step_limit`` CPU seconds per step, does not finish in
-time, or cannot build its controller; MAPPO is left out where no checkpoint serves that N.
+time, or cannot build its controller; MAPPO is left out only where no checkpoint is installed.
 """
 
 from __future__ import annotations

@@ -137,20 +137,32 @@ def _policy_rows(name: str, couplings: Sequence[str], mapper: str) -> list[dict[
     ]
 
 
-#: The swarm size the shipped MAPPO checkpoints were trained at (docs/mappo.md).
-SHIPPED_MAPPO_N = 10
-
-
 def _missing_mappo_checkpoint(scenario: str, n_agents: int) -> str | None:
-    """Why no shipped MAPPO checkpoint can serve this cell, without importing torch (seconds)."""
-    if n_agents != SHIPPED_MAPPO_N:
-        return f"the shipped checkpoints are trained at N = {SHIPPED_MAPPO_N} (name mappo in --policies to try anyway)"
+    """Why no shipped MAPPO checkpoint can serve this cell, without importing torch (seconds).
+
+    The shipped policies run at any ``N`` (their parameters do not depend on it); outside the
+    swarm sizes they were validated on they still run, with :func:`mappo_range_note`.
+    """
     if importlib.util.find_spec("mappo_training") is None:
         return "mappo_training is not installed"
     path = resources.files("mappo_training") / "checkpoints" / f"{scenario}.pt"
     if not path.is_file():
         return "no shipped checkpoint mappo_training/checkpoints/<scenario>.pt (train one with spin-mappo-train)"
     return None
+
+
+def mappo_range_note(scenario: str, n_agents: int) -> str | None:
+    """A note when the shipped MAPPO checkpoint runs outside the swarm sizes it was validated on."""
+    if importlib.util.find_spec("mappo_training") is None:
+        return None
+    from mappo_training.config import SHIPPED_VALIDATED_N  # torch-free
+
+    low, high = SHIPPED_VALIDATED_N.get(scenario, (10, 10))
+    if low <= n_agents <= high:
+        return None
+    return (
+        f"the shipped checkpoint is validated on N = {low} … {high}, so its cells outside that range are unvouched for"
+    )
 
 
 def _probe(spec: EpisodeSpec, cache: dict[tuple[Any, ...], str | None]) -> str | None:
@@ -237,6 +249,7 @@ def build_plan(study: str, cfg: SweepConfig) -> Plan:
     plan = Plan(study, cfg)
     cache: dict[tuple[Any, ...], str | None] = {}
     left_out: dict[tuple[str, str | None, str], str] = {}
+    unvouched: dict[str, list[str]] = {}
     rows = [row for name in dict.fromkeys(cfg.policies) for row in _policy_rows(name, cfg.couplings, cfg.mapper)]
     for scenario, n, row in itertools.product(scenarios, cfg.n_agents, rows):
         for sigma, rate in _stress_levels(study, cfg):
@@ -265,6 +278,10 @@ def build_plan(study: str, cfg: SweepConfig) -> Plan:
                     if reason is not None:
                         left_out.setdefault((spec.policy, spec.coupling, f"{scenario} N={n}"), reason)
                         continue
+                if spec.policy == "mappo" and not spec.policy_options:
+                    outside = mappo_range_note(scenario, int(n))
+                    if outside is not None:
+                        unvouched.setdefault(outside, []).append(f"{scenario} N={n}")
                 plan.specs.append(spec)
     by_policy: dict[str, dict[str, list[str]]] = {}
     for (policy, _, cell), reason in left_out.items():
@@ -277,4 +294,8 @@ def build_plan(study: str, cfg: SweepConfig) -> Plan:
             details = "; ".join(f"{reason} [{', '.join(c)}]" for reason, c in reasons.items())
         where = "all cells" if cells == len(scenarios) * len(cfg.n_agents) else f"{cells} cells"
         plan.notes.append(f"note: policy {policy!r} left out ({where}): {details}")
+    for reason, cells in unvouched.items():
+        plan.notes.append(
+            f"note: policy 'mappo' runs outside its validated range: {reason} [{', '.join(dict.fromkeys(cells))}]"
+        )
     return plan

@@ -30,8 +30,8 @@ SHIPPED_VALIDATED_N: dict[str, tuple[int, int]] = {
 }
 
 #: Per-scenario defaults on top of :class:`TrainConfig`'s (``TrainConfig.for_scenario``, and so
-#: ``spin-mappo-train``): Multi-Goal's actor sees its goals nearest first.
-SCENARIO_DEFAULTS: dict[str, dict[str, Any]] = {"multi_goal": {"actor_features": "nearest_first"}}
+#: ``spin-mappo-train``): Multi-Goal's actor sees its goals nearest first, and learns at 10⁻³.
+SCENARIO_DEFAULTS: dict[str, dict[str, Any]] = {"multi_goal": {"actor_features": "nearest_first", "lr": 1e-3}}
 
 #: Training episode ``j`` is reset with ``(seed + 1) * TRAIN_SEED_STRIDE + j``.
 TRAIN_SEED_STRIDE = 10**6
@@ -76,7 +76,7 @@ class TrainConfig:
     minibatch_frames: int = 480
     """Team frames per minibatch (``× n_agents`` agent samples)."""
 
-    lr: float = 1e-3
+    lr: float = 1.5e-3
     """Adam learning rate (actor and critic)."""
 
     anneal_lr: bool = True

@@ -49,7 +49,7 @@ def test_a_cell_keeps_only_the_steps_after_warm_up_and_traces_the_controller() -
     assert row["state_bytes"] >= 0 and row["label"] == "APF"
 
 
-def test_the_cli_writes_the_csv_with_the_named_columns_and_leaves_mappo_out_at_other_sizes(
+def test_the_cli_writes_the_csv_with_the_named_columns_and_runs_mappo_at_other_sizes(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     args = ["latency", "--scenarios", "tracking", "--n", "6", "--trials", "1", "--steps", "5", "--warmup", "1"]
@@ -69,11 +69,12 @@ def test_the_cli_writes_the_csv_with_the_named_columns_and_leaves_mappo_out_at_o
     for name in ("latency.md", "latency.png", "results.jsonl", "study.json"):
         assert (tmp_path / name).stat().st_size > 0, name
     assert json.loads((tmp_path / "study.json").read_text())["study"] == "latency"
-    # The default policies leave out MAPPO here: its shipped checkpoints are trained at N = 10.
+    # The default policies include MAPPO here: its shipped checkpoints run at any N (at N = 6,
+    # below the range they were validated on, with a warning).
     default = main([*args, "--no-figures", "--no-progress", "--out", str(tmp_path / "default")])
     assert default == 0
     with (tmp_path / "default" / "latency.csv").open(newline="") as handle:
-        assert "mappo" not in {r["method"] for r in csv.DictReader(handle)}
+        assert "mappo" in {r["method"] for r in csv.DictReader(handle)}
 
 
 def test_a_swarm_beyond_the_default_arena_runs_in_a_larger_one(

@@ -152,7 +152,7 @@ def test_probes_skip_what_cannot_run_with_the_reason(tmp_path: Path, importable_
         assert ok["held_memory_bytes"] > 0 and ok["step_memory_bytes"] >= 0
         assert hungry["skipped"].startswith("needs more than the 1 GiB memory limit (Unable to allocate 11.9 GiB")
     assert broken["skipped"].startswith("cannot run: PolicyError") and "broken on purpose" in broken["skipped"]
-    assert mappo["skipped"].startswith("left out: the shipped checkpoints are trained at N = 10")
+    assert mappo["skipped"] is None and mappo["step_cpu_s"] > 0  # the shipped checkpoints run at any N
     slow = Probes(tmp_path / "other.jsonl", Limits(step_limit=1e-9, memory_limit_gib=1.0))
     slow.run([_cell("apf")], report=lambda text: None)
     assert "s CPU, over the 1e-09 s limit" in slow[_cell("apf")]["skipped"]

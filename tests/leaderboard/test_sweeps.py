@@ -86,9 +86,11 @@ def test_bad_names_are_errors_that_list_the_valid_ones() -> None:
         build_plan("tables", SweepConfig())
 
 
-def test_shipped_mappo_is_left_out_at_other_swarm_sizes() -> None:
+def test_shipped_mappo_runs_at_every_swarm_size_with_a_note_outside_its_range() -> None:
     plan = build_plan("stress", DEFAULTS["stress"])
-    assert {s.policy for s in plan.specs} == {"spin", "apf", "cbba", "lloyd"}
-    assert any("mappo" in note and "N = 10" in note for note in plan.notes)
-    at_ten = build_plan("run", DEFAULTS["run"])
-    assert any(s.policy == "mappo" for s in at_ten.specs)
+    assert {s.policy for s in plan.specs} == {"spin", "apf", "cbba", "lloyd", "mappo"}
+    assert not any("mappo" in note for note in plan.notes)  # N = 25 ... 100: validated
+    scaling = build_plan("scaling", DEFAULTS["scaling"])  # N = 4 ... 32
+    assert {s.n_agents for s in scaling.specs if s.policy == "mappo"} == set(DEFAULTS["scaling"].n_agents)
+    (note,) = [n for n in scaling.notes if "mappo" in n]
+    assert "validated on N = 10 … 100" in note and "tracking N=4" in note and "N=10" not in note

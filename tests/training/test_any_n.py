@@ -71,7 +71,7 @@ def test_fast_defaults():
     cfg = TrainConfig()
     assert (cfg.n_agents, cfg.n_envs, cfg.max_cycles) == (10, 32, 120)
     assert cfg.frames_per_batch == 3840 and cfg.total_frames == 230_400 and cfg.n_iterations == 60
-    assert (cfg.ppo_epochs, cfg.minibatch_frames, cfg.lr, cfg.gamma) == (4, 480, 1e-3, 0.95)
+    assert (cfg.ppo_epochs, cfg.minibatch_frames, cfg.lr, cfg.gamma) == (4, 480, 1.5e-3, 0.95)
     assert (cfg.actor_cells, cfg.critic_cells, cfg.critic_pool_cells) == (64, 64, 32)
     assert cfg.snapshots == 0 and cfg.snapshot_iterations == ()
 
@@ -92,7 +92,8 @@ def test_nearest_first_targets_is_a_sorted_copy_of_the_target_slots():
 
 
 def test_scenario_defaults_apply_to_new_configs():
-    assert TrainConfig.for_scenario("multi_goal").actor_features == "nearest_first"
+    multi_goal = TrainConfig.for_scenario("multi_goal")
+    assert (multi_goal.actor_features, multi_goal.lr) == ("nearest_first", 1e-3)
     assert TrainConfig.for_scenario("multi_goal", actor_features="none").actor_features == "none"
     assert TrainConfig.for_scenario("tracking") == TrainConfig(scenario="tracking")
     assert set(SCENARIO_DEFAULTS) <= set(spin_envs.scenario_names())

@@ -136,14 +136,15 @@ def test_a_training_checkpoint_holds_only_tensors_and_plain_values(good: dict[st
 
 
 # Actions of each shipped actor on one fixed observation batch, recorded with the loader that
-# preceded the safe one: the shipped files load unchanged and act exactly as before.
+# preceded the safe one (Tracking and Multi-Goal: when their any-N actors shipped): the shipped files
+# load unchanged and act exactly as before.
 SHIPPED_ACTIONS = {
-    "tracking": ([0.5735318660736084, 0.8643137812614441, 0.712157666683197, 0.28463214635849, 0.9928606748580933],
-                 29.62441796064377),
+    "tracking": ([0.6865785121917725, 0.7747013568878174, 0.4545908570289612, 0.01353311538696289, 0.854098379611969],
+                 27.30683907866478),
     "coverage": ([0.5026410818099976, 0.6407746076583862, 0.40047672390937805, 0.4579073488712311, 0.4639112651348114],
                  24.60776874423027),
-    "multi_goal": ([0.5445818305015564, 0.056380242109298706, 0.747518002986908, 0.33903631567955017,
-                    0.6712175607681274], 24.54327169060707),
+    "multi_goal": ([0.4952712655067444, 0.014997243881225586, 0.9803116321563721, 0.3809225261211395,
+                    0.5866565704345703], 24.297995567321777),
 }  # fmt: skip
 
 
