@@ -37,6 +37,7 @@ from leaderboard._io import FolderInUse, atomic_write_text, folder_lock  # noqa:
 from leaderboard.arena import arena_flags  # noqa: E402
 from leaderboard.factories import is_third_party, validate_policy_name  # noqa: E402
 from leaderboard.parallel import DEFAULT_EPISODE_TIMEOUT, SweepResult, run_sweep  # noqa: E402
+from leaderboard.presets import FULL_SEEDS, PRESET_STUDIES, PRESETS, preset_config  # noqa: E402
 from leaderboard.site import write_manifest  # noqa: E402
 from leaderboard.starts import compare_with_recorded, load_starts  # noqa: E402
 from leaderboard.store import ResultStore, format_markdown_table, summarize, write_table  # noqa: E402
@@ -117,6 +118,14 @@ def _nonneg_float(text: str) -> float:
 def _add_sweep_flags(p: argparse.ArgumentParser, study: str) -> None:
     d = DEFAULTS[study]
     g = p.add_argument_group("what to run (defaults are the paper's)")
+    if study in PRESET_STUDIES and study != "scaling":  # scaling's --preset is swarm.add_arguments'
+        g.add_argument(
+            "--preset",
+            choices=PRESETS,
+            default="default",
+            help=f"default: the paper's grid; full: the same grid with {FULL_SEEDS[study]} seeds, enough for "
+            "intervals that separate the methods (docs/leaderboard.md; flags below apply on top) (default: default)",
+        )
     g.add_argument(
         "--scenarios",
         nargs="+",
@@ -327,7 +336,7 @@ def _flag_help(parser: argparse.ArgumentParser, heading: str, group_title: str |
 
 
 def _config(args: argparse.Namespace) -> Any:
-    d = DEFAULTS[args.study]
+    d = preset_config(args.study, getattr(args, "preset", None))
     policies = tuple(args.policies) if args.policies else d.policies
     policies = tuple(dict.fromkeys(policies + tuple(args.policy)))
     seeds = d.seeds if args.seeds is None else tuple(range(args.first_seed, args.first_seed + args.seeds))

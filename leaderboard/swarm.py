@@ -187,8 +187,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("the swarm-scale preset (docs/leaderboard.md)")
     g.add_argument(
         "--preset",
-        choices=("swarm",),
-        help="swarm: N = 10, 100, 1,000, 10,000 at the paper's density (--density paper), every method, seeds and "
+        choices=("default", "full", "swarm"),
+        help="default: the paper's grid; full: the same grid with 30 seeds (docs/leaderboard.md); "
+        "swarm: N = 10, 100, 1,000, 10,000 at the paper's density (--density paper), every method, seeds and "
         "steps per N (5 x 120, 5 x 120, 3 x 60, 3 x 10; --seeds/--steps set one value for all), into results/swarm",
     )
     g.add_argument(
