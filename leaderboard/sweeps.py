@@ -294,8 +294,8 @@ def build_plan(study: str, cfg: SweepConfig) -> Plan:
             details = "; ".join(f"{reason} [{', '.join(c)}]" for reason, c in reasons.items())
         where = "all cells" if cells == len(scenarios) * len(cfg.n_agents) else f"{cells} cells"
         plan.notes.append(f"note: policy {policy!r} left out ({where}): {details}")
-    for reason, cells in unvouched.items():
+    for reason, unvouched_cells in unvouched.items():
         plan.notes.append(
-            f"note: policy 'mappo' runs outside its validated range: {reason} [{', '.join(dict.fromkeys(cells))}]"
+            f"note: policy 'mappo' runs outside its validated range: {reason} [{', '.join(dict.fromkeys(unvouched_cells))}]"
         )
     return plan

@@ -155,7 +155,7 @@ class CriticNet(nn.Module):
         self.per_agent = per_agent
         m, size = env_info["n_targets"], env_info["arena_size"]
         self.n_targets = m
-        self.half = size / 2.0
+        self.centre = size / 2.0
         self.max_speed = float(env_info["max_speed"])
         self.rel_scale = size / 4.0
         self.embed = nn.Sequential(nn.Linear(4 + 2 * m, pool_cells), nn.Tanh())
@@ -184,10 +184,10 @@ class CriticNet(nn.Module):
         vel = state[..., 2 * n : 4 * n].unflatten(-1, (n, 2))
         tgt = state[..., 4 * n : 4 * n + 2 * m].unflatten(-1, (m, 2))  # (…, M, 2)
         rel = (tgt.unsqueeze(-3) - pos.unsqueeze(-2)).flatten(-2) / self.rel_scale  # (…, N, 2M)
-        tokens = torch.cat([(pos - self.half) / self.half, vel / self.max_speed, rel], dim=-1)
+        tokens = torch.cat([(pos - self.centre) / self.centre, vel / self.max_speed, rel], dim=-1)
         emb = self.embed(tokens)  # (…, N, pool_cells)
         team = torch.cat(
-            [emb.mean(-2), emb.amax(-2), ((tgt - self.half) / self.half).flatten(-2), state[..., -1:]], dim=-1
+            [emb.mean(-2), emb.amax(-2), ((tgt - self.centre) / self.centre).flatten(-2), state[..., -1:]], dim=-1
         )
         if self.scale_obs is None:
             value = self.mlp(team)
