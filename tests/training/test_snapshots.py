@@ -1,4 +1,5 @@
-"""Policy-only snapshots along a run (``TrainConfig.snapshots``, ``spin-mappo-train --snapshots``)."""
+"""Policy-only snapshots along a run (``TrainConfig.snapshots``, ``spin-mappo-train --snapshots``) and the
+exported policy's validated swarm sizes (``--validated-n``)."""
 
 from __future__ import annotations
 
@@ -55,3 +56,11 @@ def test_cli_snapshots_flag(tmp_path, capsys):
     assert code == 0, capsys.readouterr().err
     assert sorted(p.name for p in (out / "snapshots").iterdir()) == ["frames_000000240.pt", "frames_000000480.pt"]
     assert load_checkpoint(out / "checkpoint.pt")["config"]["snapshots"] == 2
+    # Exporting the finished run records the swarm sizes its policy was validated on.
+    export = tmp_path / "policy.pt"
+    resume = ["--scenario", "tracking", "--out", str(out), "--resume", "--no-progress", "--export", str(export)]
+    assert main([*resume, "--validated-n", "10:40"]) == 0
+    assert load_checkpoint(export)["validated_n"] == [10, 40]
+    with pytest.raises(SystemExit):
+        main([*resume, "--validated-n", "40:10"])
+    assert "--validated-n '40:10' is invalid: expected LOW:HIGH" in capsys.readouterr().err
