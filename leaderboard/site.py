@@ -48,6 +48,8 @@ STUDY_TITLES: dict[str, str] = {
     "tensor-bench": "Tensor core: MPS contraction vs enumeration (Fig 3)",
     "latency": "Controller latency and memory",
     "verify": "Verification on fresh seeds",
+    "ablation": "SPIN ablation: one stage removed at a time",
+    "budget": "Training budget: final metric against training frames",
 }
 _SWEEP_TABLES = {
     "run": lambda records: tables.table1(records)[1],
@@ -57,7 +59,8 @@ _SWEEP_TABLES = {
     "diagnostics": lambda records: tables.diagnostics_table(records)[1],
     "tensor-bench": lambda records: tables.tensor_table(records)[1],
 }
-_CSV_TABLES = {"latency": "latency.csv", "verify": "verify.csv"}
+# Studies whose own table.csv is their table (their rows are not one of the sweep tables).
+_CSV_TABLES = {"latency": "latency.csv", "verify": "verify.csv", "ablation": "table.csv", "budget": "table.csv"}
 # Figures that identify the study of a folder without a manifest.
 _FIGURE_STUDY = {
     "table1.png": "run",

@@ -9,6 +9,7 @@ every image loads.
 from __future__ import annotations
 
 import csv
+import json
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -18,7 +19,7 @@ import pytest
 from playwright.sync_api import Page, sync_playwright
 
 from leaderboard.cli import main
-from leaderboard.site import build_site, detect_study
+from leaderboard.site import STUDY_TITLES, build_site, detect_study
 from leaderboard.store import ResultStore
 from leaderboard.tables import label
 
@@ -165,3 +166,14 @@ def test_folders_without_a_manifest_are_recognised_and_bad_folders_refused(
     assert "data-scenario" in build_site([bare], tmp_path / "site").read_text()
     assert main(["site", "--from", str(tmp_path / "missing"), "--out", str(tmp_path / "s")]) == 2
     assert "--from" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("study", ["ablation", "budget"])
+def test_ablation_and_budget_folders_get_their_own_section(study: str, tmp_path: Path) -> None:
+    folder = tmp_path / study
+    folder.mkdir()
+    (folder / "study.json").write_text(json.dumps({"study": study}))
+    (folder / "table.csv").write_text("scenario,method,iqm\ntracking,SPIN,13.16\n")
+    assert detect_study(folder) == study
+    page = build_site([folder], tmp_path / "site").read_text()
+    assert STUDY_TITLES[study] in page and "13.16" in page
