@@ -99,6 +99,18 @@ def _build_grid(p, cell, side):  # pragma: no cover - compiled
 
 
 @_inline
+def _insert_sorted(out, count, b):  # pragma: no cover - compiled
+    """Insert ``b`` into the ascending ``out[:count]``; returns the new count. Insertion sort:
+    a handful of candidates, so cheaper than a sort call."""
+    q = count
+    while q > 0 and out[q - 1] > b:
+        out[q] = out[q - 1]
+        q -= 1
+    out[q] = b
+    return count + 1
+
+
+@_inline
 def _later_candidates(a, cx, cy, start, members, width, out):  # pragma: no cover - compiled
     """Agents ``b > a`` in the 3 × 3 cells around agent ``a``'s cell, ascending, into ``out``; returns the count."""
     count = 0
@@ -108,13 +120,7 @@ def _later_candidates(a, cx, cy, start, members, width, out):  # pragma: no cove
             for k in range(start[c], start[c + 1]):
                 b = members[k]
                 if b > a:
-                    # Insertion sort: a handful of candidates, so cheaper than a sort call.
-                    q = count
-                    while q > 0 and out[q - 1] > b:
-                        out[q] = out[q - 1]
-                        q -= 1
-                    out[q] = b
-                    count += 1
+                    count = _insert_sorted(out, count, b)
     return count
 
 
@@ -200,13 +206,7 @@ def _candidates_above(a, lo, home, head, nxt, width, out):  # pragma: no cover -
             b = head[cx * width + cy]
             while b >= 0:
                 if b > lo:
-                    # Insertion sort: a handful of candidates, so cheaper than a sort call.
-                    q = count
-                    while q > 0 and out[q - 1] > b:
-                        out[q] = out[q - 1]
-                        q -= 1
-                    out[q] = b
-                    count += 1
+                    count = _insert_sorted(out, count, b)
                 b = nxt[b]
     return count
 
