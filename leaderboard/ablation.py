@@ -22,14 +22,14 @@ from typing import Any
 import numpy as np
 
 from leaderboard import metrics as M
-from leaderboard._io import atomic_write_text, folder_lock
+from leaderboard._io import folder_lock
 from leaderboard.arena import arena_flags, arena_size_for
 from leaderboard.evaluate import EpisodeSpec
 from leaderboard.parallel import run_sweep
 from leaderboard.scenarios import ordered_scenarios, resolve, scenario_label
 from leaderboard.site import write_manifest
 from leaderboard.stats import Interval, iqm_interval, versus
-from leaderboard.store import ResultStore, format_markdown_table, write_table
+from leaderboard.store import ResultStore, write_study_tables
 from leaderboard.sweeps import ALL_SCENARIOS
 
 __all__ = ["PRESETS", "VARIANTS", "AblationConfig", "Variant", "ablation_figure", "ablation_plan", "ablation_table"]
@@ -311,10 +311,7 @@ def main(args: argparse.Namespace, argv: Sequence[str]) -> int:
         if not result.records:
             print("no episodes to tabulate: no table was written", file=sys.stderr)
             return 3
-        md, csv, columns = ablation_table(result.records)
-        text = format_markdown_table(md, columns)
-        atomic_write_text(out / "table.md", text)
-        write_table(out / "table.csv", csv)
+        text = write_study_tables(out, *ablation_table(result.records))
         written = ["table.md", "table.csv"]
         if not args.no_figures:
             written.append(ablation_figure(result.records, out / "ablation.png").name)

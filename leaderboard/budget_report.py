@@ -17,7 +17,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from leaderboard._io import FolderInUse, atomic_write_text, folder_lock
+from leaderboard._io import FolderInUse, folder_lock
 from leaderboard.budget import (
     DEFAULT_REFERENCES,
     BudgetConfig,
@@ -34,7 +34,7 @@ from leaderboard.parallel import DEFAULT_EPISODE_TIMEOUT, run_sweep
 from leaderboard.scenarios import metric_axis_label, ordered_scenarios, resolve, scenario_label
 from leaderboard.site import write_manifest
 from leaderboard.stats import iqm_interval
-from leaderboard.store import ResultStore, format_markdown_table, write_table
+from leaderboard.store import ResultStore, write_study_tables
 from leaderboard.sweeps import ALL_SCENARIOS
 
 __all__ = ["DESCRIPTION", "PRESET_SEEDS", "add_arguments", "budget_figure", "config_from_args", "main"]
@@ -223,10 +223,7 @@ def _run(args: argparse.Namespace, argv: Sequence[str], cfg: BudgetConfig, out: 
     if not result.records:
         print("no episodes to tabulate: no table was written", file=sys.stderr)
         return _NOTHING
-    md, csv, columns = budget_table(result.records)
-    text = format_markdown_table(md, columns)
-    atomic_write_text(out / "table.md", text)
-    write_table(out / "table.csv", csv)
+    text = write_study_tables(out, *budget_table(result.records))
     written = ["table.md", "table.csv"]
     if not args.no_figures:
         written.append(budget_figure(result.records, out / "budget.png").name)

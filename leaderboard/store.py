@@ -436,6 +436,20 @@ def write_table(
     return atomic_write_text(target, text)
 
 
+def write_study_tables(
+    out: str | os.PathLike[str],
+    markdown_rows: Sequence[Mapping[str, Any]],
+    csv_rows: Sequence[Mapping[str, Any]],
+    columns: Sequence[str],
+) -> str:
+    """Write a study's ``table.md`` (``markdown_rows`` in ``columns``) and ``table.csv``
+    (``csv_rows``, full precision) atomically into ``out``; returns the Markdown text."""
+    text = format_markdown_table(markdown_rows, columns)
+    atomic_write_text(Path(out) / "table.md", text)
+    write_table(Path(out) / "table.csv", csv_rows)
+    return text
+
+
 def _number_or_text(value: str) -> float | str:
     try:
         return float(value)
