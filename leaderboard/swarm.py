@@ -58,6 +58,9 @@ PRESET_POLICIES: tuple[str, ...] = ("spin", "apf", "cbba", "cbba_local", "lloyd"
 DEFAULT_STEP_LIMIT = 10.0
 #: A probe may grow its process by this many GiB (``--memory-limit``).
 DEFAULT_MEMORY_LIMIT_GIB = 6.0
+#: A cell's episodes may take this many CPU seconds of controller time, as its probe predicts
+#: (``--cell-limit``): what keeps the whole preset within half an hour on 2 cores.
+DEFAULT_CELL_LIMIT = 300.0
 
 
 @dataclass(frozen=True)
@@ -77,6 +80,8 @@ class SwarmConfig:
         mapper: SPIN's mapper.
         step_limit: CPU seconds a controller step may take in the probe.
         memory_limit_gib: GiB a probe may add to its process.
+        cell_limit: CPU seconds a cell's episodes may take (seeds × steps × the probe's
+            controller step); a cell predicted to need more is skipped.
     """
 
     scenarios: tuple[str, ...] = ALL_SCENARIOS
@@ -91,6 +96,7 @@ class SwarmConfig:
     mapper: str = "paper"
     step_limit: float = DEFAULT_STEP_LIMIT
     memory_limit_gib: float = DEFAULT_MEMORY_LIMIT_GIB
+    cell_limit: float = DEFAULT_CELL_LIMIT
 
     def seeds_and_steps(self, n: int) -> tuple[int, int]:
         """``(seeds, steps)`` of swarm size ``n``."""
@@ -142,7 +148,22 @@ def run_swarm(
     cells = plan_cells(cfg)
     probes = Probes(out / "probes.jsonl", Limits(cfg.step_limit, cfg.memory_limit_gib, cfg.policies_explicit))
     probes.run(cells, workers, report)
-    runnable = [cell for cell in cells if probes[cell].get("skipped") is None]
+
+    def verdict(cell: Cell) -> dict[str, Any]:
+        # The cell budget is applied here, not stored with the probe, so that changing it
+        # never re-runs a probe.
+        record = probes[cell]
+        if record.get("skipped") is None:
+            need = record["step_cpu_s"] * cell.steps * len(cell.seeds)
+            if need > cfg.cell_limit:
+                return {
+                    **record,
+                    "skipped": f"its {len(cell.seeds)} × {cell.steps} steps would take about {need:.0f} s CPU "
+                    f"(the probe's {record['step_cpu_s']:.1f} s per step), over the {cfg.cell_limit:g} s cell limit",
+                }
+        return record
+
+    runnable = [cell for cell in cells if verdict(cell).get("skipped") is None]
     specs = [cell.spec(seed) for cell in runnable for seed in cell.seeds]
     # The probe times the controller only; an episode also steps the env and scores every state.
     slowest = max((probes[c]["step_wall_s"] * c.steps for c in runnable), default=0.0)
@@ -162,7 +183,7 @@ def run_swarm(
     for failure in result.failures:
         f = failure.spec
         failed.setdefault((f.scenario, f.policy, f.coupling, f.variant, f.n_agents), failure.message)
-    rows = swarm_report.table_rows(cells, result.records, failed, probes.__getitem__)
+    rows = swarm_report.table_rows(cells, result.records, failed, verdict)
     swarm_report.write_tables(out, rows)
     if figures:
         swarm_report.figure(rows, out / "swarm_scaling.png")
@@ -201,6 +222,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         f"(default: {DEFAULT_STEP_LIMIT:g})",
     )
     g.add_argument(
+        "--cell-limit",
+        type=_positive,
+        default=DEFAULT_CELL_LIMIT,
+        metavar="SECONDS",
+        help="with --preset: skip a cell whose episodes would take more controller CPU time, seeds x steps x "
+        f"its probe's step (default: {DEFAULT_CELL_LIMIT:g})",
+    )
+    g.add_argument(
         "--memory-limit",
         type=_positive,
         default=DEFAULT_MEMORY_LIMIT_GIB,
@@ -236,6 +265,7 @@ def config_from_args(args: argparse.Namespace) -> SwarmConfig:
         mapper=args.mapper,
         step_limit=args.step_limit,
         memory_limit_gib=args.memory_limit,
+        cell_limit=args.cell_limit,
     )
 
 

@@ -189,8 +189,13 @@ def figure(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
         top.set_ylabel("controller CPU ms per step")
         bottom.set_ylabel("controller CPU µs per agent-step")
         bottom.set_xlabel("N (arena grows as 100·√(N/10))")
-    handles, names = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, names, loc="lower center", ncol=min(len(names), 4 * len(labels)), frameon=False)
+    legend: dict[str, Any] = {}  # every method drawn in any column, once
+    for ax in axes[0]:
+        for handle, name in zip(*ax.get_legend_handles_labels(), strict=True):
+            legend.setdefault(name, handle)
+    if legend:  # a grid whose cells were all skipped draws empty axes and no legend
+        ncol = min(len(legend), 4 * len(labels))
+        fig.legend(list(legend.values()), list(legend), loc="lower center", ncol=ncol, frameon=False)
     fig.tight_layout(rect=(0, 0.06, 1, 1))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

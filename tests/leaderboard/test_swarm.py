@@ -185,6 +185,20 @@ def test_the_preset_runs_end_to_end_with_a_skipped_cell(
     assert {(r["n_agents"], r["arena_size"]) for r in records} == {(10, 100.0), (40, 200.0)}
 
 
+def test_a_cell_over_its_cpu_budget_is_skipped_with_the_reason(tmp_path: Path) -> None:
+    argv = ["scaling", "--preset", "swarm", "--n", "10", "--scenarios", "tracking", "--seeds", "2", "--steps", "3"]
+    argv += ["--policies", "apf", "--cell-limit", "1e-9", "--out", str(tmp_path), "--no-progress"]
+    assert main(argv) == 0
+    table = (tmp_path / "table.md").read_text()
+    assert "skipped: its 2 × 3 steps would take about" in table and "over the 1e-09 s cell limit" in table
+    assert not (tmp_path / "results.jsonl").exists() or not (tmp_path / "results.jsonl").read_text().strip()
+    # The budget is not part of the probe: a rerun with room for the cell reuses the probe and runs it.
+    lines = (tmp_path / "probes.jsonl").read_text().count("\n")
+    assert main([*argv[:-5], "--out", str(tmp_path), "--no-progress"]) == 0
+    assert (tmp_path / "probes.jsonl").read_text().count("\n") == lines
+    assert "| ok |" in (tmp_path / "table.md").read_text()
+
+
 def test_the_preset_refuses_flags_it_does_not_take(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     assert main(["scaling", "--preset", "swarm", "--starts", "paper", "--out", str(tmp_path)]) == 2
     assert "--starts is invalid with --preset swarm" in capsys.readouterr().err
