@@ -161,18 +161,25 @@ def _probe_child(conn: Any, cell: Cell, memory_limit_gib: float, parent: int) ->
     except BaseException as err:  # every failure is a reason for the table
         memory = _memory_error(err)
         if memory is not None:
-            conn.send(("memory", str(memory).splitlines()[0] if str(memory) else None))
+            text = str(memory).splitlines()[0] if str(memory) else ""
+            # torch's message starts with the allocator's source line: keep what it tried to allocate
+            conn.send(("memory", text[text.find("you tried") :] if "you tried" in text else text or None))
         else:
             conn.send(("error", f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"))
     finally:
         conn.close()
 
 
-def _memory_error(err: BaseException | None) -> MemoryError | None:
-    """The ``MemoryError`` behind ``err`` (itself, or what it was raised from), if any."""
+#: How allocators that raise something other than ``MemoryError`` say they ran out (torch's CPU
+#: allocator raises a ``RuntimeError``).
+_OUT_OF_MEMORY = ("can't allocate memory", "Cannot allocate memory")
+
+
+def _memory_error(err: BaseException | None) -> BaseException | None:
+    """The out-of-memory error behind ``err`` (itself, or what it was raised from), if any."""
     seen = 0
     while err is not None and seen < 10:
-        if isinstance(err, MemoryError):
+        if isinstance(err, MemoryError) or any(text in str(err) for text in _OUT_OF_MEMORY):
             return err
         err, seen = err.__cause__ or err.__context__, seen + 1
     return None

@@ -221,3 +221,20 @@ def swarm_report_columns() -> list[str]:
     from leaderboard.swarm_report import COLUMNS
 
     return list(COLUMNS)
+
+
+def test_out_of_memory_is_recognised_from_numpy_and_torch() -> None:
+    from leaderboard.swarm_probe import _memory_error
+
+    torch_oom = RuntimeError(
+        "[enforce fail at alloc_cpu.cpp:127] DefaultCPUAllocator: can't allocate memory: you tried"
+    )
+    assert _memory_error(torch_oom) is torch_oom
+    try:
+        try:
+            raise MemoryError("Unable to allocate 11.9 GiB")
+        except MemoryError as inner:
+            raise ValueError("building the policy failed") from inner
+    except ValueError as outer:
+        assert isinstance(_memory_error(outer), MemoryError)
+    assert _memory_error(ValueError("broken on purpose")) is None
