@@ -17,11 +17,11 @@ at two densities never share records.
 
 from __future__ import annotations
 
-import argparse
 import math
 from dataclasses import fields
 from typing import Any, Literal
 
+from leaderboard.argtypes import arg_type, positive_float
 from leaderboard.scenarios import resolve
 from spin_envs.config import MAX_START_PACKING
 
@@ -77,16 +77,6 @@ def arena_size_for(scenario: str, n_agents: int, density: str = "fixed", arena_s
     return paper_arena_size(n_agents, base) if density == "paper" else base
 
 
-def _side(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not 0 < value < math.inf:
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return value
-
-
 def arena_flags(parser: Any, default: str = "fixed") -> None:
     """Add ``--density`` and ``--arena-size`` (one or the other) to an argparse parser or group."""
     arena = parser.add_mutually_exclusive_group()
@@ -99,7 +89,7 @@ def arena_flags(parser: Any, default: str = "fixed") -> None:
     )
     arena.add_argument(
         "--arena-size",
-        type=_side,
+        type=arg_type(positive_float),
         metavar="L",
         help="one arena side L for every N instead of --density (the scenario coordinates scale with L / 100)",
     )

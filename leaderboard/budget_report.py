@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from leaderboard._io import FolderInUse, folder_lock
+from leaderboard.argtypes import arg_type, positive_int
 from leaderboard.budget import (
     DEFAULT_REFERENCES,
     BudgetConfig,
@@ -104,13 +105,6 @@ def budget_figure(records: Sequence[Mapping[str, Any]], path: str | Path) -> Pat
     return out
 
 
-def _positive(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The flags of ``spin-leaderboard budget``."""
     g = p.add_argument_group("what to score")
@@ -154,12 +148,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         + ", ".join(f"{k} {v}" for k, v in PRESET_SEEDS.items())
         + " (default: default, the leaderboard's seeds 0-4)",
     )
-    g.add_argument("--seeds", type=_positive, metavar="K", help="seeds S ... S+K-1 instead of the preset's")
+    g.add_argument(
+        "--seeds", type=arg_type(positive_int), metavar="K", help="seeds S ... S+K-1 instead of the preset's"
+    )
     g.add_argument("--first-seed", type=int, default=0, metavar="S", help="first seed (default: 0)")
-    g.add_argument("--n", type=_positive, default=10, metavar="N", help="swarm size (default: 10, the shipped MAPPO's)")
-    g.add_argument("--steps", type=_positive, default=120, metavar="T", help="horizon (default: 120)")
+    g.add_argument(
+        "--n",
+        type=arg_type(positive_int),
+        default=10,
+        metavar="N",
+        help="swarm size (default: 10, the shipped MAPPO's)",
+    )
+    g.add_argument("--steps", type=arg_type(positive_int), default=120, metavar="T", help="horizon (default: 120)")
     h = p.add_argument_group("how to run")
-    h.add_argument("--workers", type=_positive, default=1, metavar="W", help="worker processes (default: 1)")
+    h.add_argument(
+        "--workers", type=arg_type(positive_int), default=1, metavar="W", help="worker processes (default: 1)"
+    )
     h.add_argument(
         "--episode-timeout",
         type=float,

@@ -35,6 +35,7 @@ from typing import Any  # noqa: E402
 from leaderboard import ablation, budget_report, cli_tools, figures, stats_report, swarm, tables  # noqa: E402
 from leaderboard._io import FolderInUse, atomic_write_text, folder_lock  # noqa: E402
 from leaderboard.arena import arena_flags  # noqa: E402
+from leaderboard.argtypes import arg_type, nonneg_float, positive_float, positive_int  # noqa: E402
 from leaderboard.factories import is_third_party, validate_policy_name  # noqa: E402
 from leaderboard.parallel import DEFAULT_EPISODE_TIMEOUT, SweepResult, run_sweep  # noqa: E402
 from leaderboard.presets import FULL_SEEDS, PRESET_STUDIES, PRESETS, preset_config  # noqa: E402
@@ -83,38 +84,6 @@ _TABLES = {
 }
 
 
-def _arg_type(check: Any) -> Any:
-    def parse(text: str) -> Any:
-        try:
-            return check(text)
-        except ValueError as err:
-            raise argparse.ArgumentTypeError(str(err)) from None
-
-    parse.__name__ = getattr(check, "__name__", "value")
-    return parse
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise ValueError(f"expected an integer >= 1, got {text!r}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    value = float(text)
-    if not value > 0 or value == float("inf"):
-        raise ValueError(f"expected a finite number > 0, got {text!r}")
-    return value
-
-
-def _nonneg_float(text: str) -> float:
-    value = float(text)
-    if not value >= 0:
-        raise ValueError(f"expected a number >= 0, got {text!r}")
-    return value
-
-
 def _add_sweep_flags(p: argparse.ArgumentParser, study: str) -> None:
     d = DEFAULTS[study]
     g = p.add_argument_group("what to run (defaults are the paper's)")
@@ -129,14 +98,14 @@ def _add_sweep_flags(p: argparse.ArgumentParser, study: str) -> None:
     g.add_argument(
         "--scenarios",
         nargs="+",
-        type=_arg_type(validate_scenario),
+        type=arg_type(validate_scenario),
         metavar="S",
         help=f"registered scenario names or ids (default: {' '.join(d.scenarios)})",
     )
     g.add_argument(
         "--policies",
         nargs="+",
-        type=_arg_type(validate_policy_name),
+        type=arg_type(validate_policy_name),
         metavar="P",
         help="policies: built-in names (spin apf cbba cbba_local lloyd random mappo) or module:factory; "
         f"named policies always run (default: {' '.join(DEFAULT_POLICIES)}, leaving out any that "
@@ -146,35 +115,35 @@ def _add_sweep_flags(p: argparse.ArgumentParser, study: str) -> None:
         "--policy",
         action="append",
         default=[],
-        type=_arg_type(validate_policy_name),
+        type=arg_type(validate_policy_name),
         metavar="MODULE:FACTORY",
         help="add a third-party policy: an importable factory(env) -> policy obeying the spin_policies "
         "protocol. This imports and runs that module's code (in processes of its own; the factory gets an "
         "observation-only view of the env); the current directory is put on sys.path for it. Repeatable",
     )
     g.add_argument(
-        "--seeds", type=_arg_type(_positive_int), metavar="K", help=f"number of seeds (default: {len(d.seeds)})"
+        "--seeds", type=arg_type(positive_int), metavar="K", help=f"number of seeds (default: {len(d.seeds)})"
     )
     g.add_argument("--first-seed", type=int, default=0, metavar="S", help="seeds are S, S+1, ..., S+K-1 (default: 0)")
     g.add_argument(
         "--n",
         nargs="+",
-        type=_arg_type(_positive_int),
+        type=arg_type(positive_int),
         metavar="N",
         help=f"swarm sizes (default: {' '.join(map(str, d.n_agents))})",
     )
-    g.add_argument("--steps", type=_arg_type(_positive_int), metavar="T", help=f"horizon (default: {d.steps})")
+    g.add_argument("--steps", type=arg_type(positive_int), metavar="T", help=f"horizon (default: {d.steps})")
     g.add_argument(
         "--noise",
         nargs="+",
-        type=_arg_type(_nonneg_float),
+        type=arg_type(nonneg_float),
         metavar="SIGMA",
         help=f"Gaussian observation-noise levels (default: {' '.join(map(str, d.noise))})",
     )
     g.add_argument(
         "--dropout",
         nargs="+",
-        type=_arg_type(_nonneg_float),
+        type=arg_type(nonneg_float),
         metavar="R",
         help=f"coordinate-dropout rates (default: {' '.join(map(str, d.dropout))})"
         + ("; noise and dropout levels are swept one at a time" if study == "robustness" else ""),
@@ -199,7 +168,7 @@ def _add_sweep_flags(p: argparse.ArgumentParser, study: str) -> None:
     )
     g.add_argument(
         "--starts",
-        type=_arg_type(load_starts),
+        type=arg_type(load_starts),
         metavar="SET",
         help="replay recorded starts instead of seeded ones: 'paper' (the 15 starts of the paper's Table 1) or "
         "an .npz file in the same layout (docs/leaderboard.md); seeds are then trial indices (default: all of them), "
@@ -214,7 +183,7 @@ def _add_run_flags(p: argparse.ArgumentParser, study: str) -> None:
     if study != "tensor-bench":
         g.add_argument(
             "--workers",
-            type=_arg_type(_positive_int),
+            type=arg_type(positive_int),
             default=default_workers,
             metavar="W",
             help=f"local worker processes; results are identical for any W (default: {default_workers}"
@@ -234,7 +203,7 @@ def _add_run_flags(p: argparse.ArgumentParser, study: str) -> None:
         )
         g.add_argument(
             "--episode-timeout",
-            type=_arg_type(_positive_float),
+            type=arg_type(positive_float),
             default=DEFAULT_EPISODE_TIMEOUT,
             metavar="SECONDS",
             help="stop an episode (or the import of a --policy module) that takes longer and fail that cell "
@@ -276,7 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
             g.add_argument(
                 "--sizes",
                 nargs="+",
-                type=_arg_type(_positive_int),
+                type=arg_type(positive_int),
                 default=[2, 3, 4, 5, 6],
                 metavar="M",
                 help="clique sizes, 1 ... 9 (default: 2 3 4 5 6)",
@@ -292,14 +261,14 @@ def build_parser() -> argparse.ArgumentParser:
             )
             g.add_argument(
                 "--seeds",
-                type=_arg_type(_positive_int),
+                type=arg_type(positive_int),
                 default=3,
                 metavar="K",
                 help="random states per cell (default: 3)",
             )
             g.add_argument(
                 "--repeats",
-                type=_arg_type(_positive_int),
+                type=arg_type(positive_int),
                 default=20,
                 metavar="R",
                 help="timing repeats per state; the best is kept (default: 20)",

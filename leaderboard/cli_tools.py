@@ -11,9 +11,9 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
 
 from leaderboard.arena import arena_flags
+from leaderboard.argtypes import arg_type
 from leaderboard.factories import validate_policy_name
 from leaderboard.latency import DEFAULT_SCENARIOS, LatencyConfig, markdown, run_latency
 from leaderboard.site import build_site, write_manifest
@@ -30,17 +30,6 @@ SUBCOMMANDS = {
 }
 
 
-def _checked(check: Callable[[str], Any]) -> Callable[[str], Any]:
-    def parse(text: str) -> Any:
-        try:
-            return check(text)
-        except ValueError as err:
-            raise argparse.ArgumentTypeError(str(err)) from None
-
-    parse.__name__ = getattr(check, "__name__", "value")
-    return parse
-
-
 def _at_least(minimum: int) -> Callable[[str], int]:
     def check(text: str) -> int:
         value = int(text)
@@ -49,14 +38,7 @@ def _at_least(minimum: int) -> Callable[[str], int]:
         return value
 
     check.__name__ = f"integer >= {minimum}"
-    return _checked(check)
-
-
-def _positive_float(text: str) -> float:
-    value = float(text)
-    if not value > 0:
-        raise ValueError(f"expected a number > 0, got {text!r}")
-    return value
+    return arg_type(check)
 
 
 def _fraction(text: str) -> float:
@@ -70,7 +52,7 @@ def _grid_flags(p: argparse.ArgumentParser, scenarios: Sequence[str], what: str)
     p.add_argument(
         "--scenarios",
         nargs="+",
-        type=_checked(validate_scenario),
+        type=arg_type(validate_scenario),
         default=list(scenarios),
         metavar="S",
         help=f"registered scenario names or ids (default: {' '.join(scenarios)})",
@@ -101,7 +83,7 @@ def add_arguments(name: str, p: argparse.ArgumentParser) -> None:
         p.add_argument(
             "--policies",
             nargs="+",
-            type=_checked(validate_policy_name),
+            type=arg_type(validate_policy_name),
             metavar="P",
             help=f"built-in names or module:factory (default: {' '.join(DEFAULT_POLICIES)}, leaving out with a "
             "note any that cannot be built for a cell, e.g. mappo without a checkpoint)",
@@ -125,7 +107,7 @@ def add_arguments(name: str, p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--policy",
         required=True,
-        type=_checked(validate_policy_name),
+        type=arg_type(validate_policy_name),
         metavar="POLICY",
         help="the policy to verify: a built-in name or module:factory (the current directory is on sys.path)",
     )
@@ -143,7 +125,7 @@ def add_arguments(name: str, p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--confidence",
-        type=_checked(_fraction),
+        type=arg_type(_fraction),
         default=0.95,
         metavar="C",
         help="coverage of the intervals (default: 0.95)",

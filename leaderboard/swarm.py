@@ -29,7 +29,6 @@ reported as CPU time too because wall time on a shared machine measures the othe
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from collections.abc import Sequence
@@ -40,6 +39,7 @@ from typing import Any
 from leaderboard import swarm_report
 from leaderboard._io import FolderInUse, folder_lock
 from leaderboard.arena import arena_size_for, check_fits
+from leaderboard.argtypes import arg_type, positive_float
 from leaderboard.parallel import run_sweep
 from leaderboard.site import write_manifest
 from leaderboard.store import ResultStore
@@ -193,16 +193,6 @@ def run_swarm(
 # ----------------------------------------------------------------------------- the CLI
 
 
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not 0 < value < math.inf:
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return value
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The preset's flags, on the ``scaling`` subcommand's parser."""
     g = p.add_argument_group("the swarm-scale preset (docs/leaderboard.md)")
@@ -215,7 +205,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--step-limit",
-        type=_positive,
+        type=arg_type(positive_float),
         default=DEFAULT_STEP_LIMIT,
         metavar="SECONDS",
         help=f"with --preset: skip a cell whose controller step takes more CPU time in its probe "
@@ -223,7 +213,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--cell-limit",
-        type=_positive,
+        type=arg_type(positive_float),
         default=DEFAULT_CELL_LIMIT,
         metavar="SECONDS",
         help="with --preset: skip a cell whose episodes would take more controller CPU time, seeds x steps x "
@@ -231,7 +221,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--memory-limit",
-        type=_positive,
+        type=arg_type(positive_float),
         default=DEFAULT_MEMORY_LIMIT_GIB,
         metavar="GIB",
         help=f"with --preset: skip a cell whose probe needs more memory (default: {DEFAULT_MEMORY_LIMIT_GIB:g})",
