@@ -253,8 +253,8 @@ class SwarmEnv(ParallelEnv):
         return self._index.get(agent, -1)
 
     def _obs_dict(self, obs: NDArray[np.float32]) -> dict[str, NDArray[np.float32]]:
-        # Rows of one array: views, no copies.
-        return dict(zip(self.possible_agents, obs, strict=True))
+        # Rows of one array: views, no copies (``list`` makes them faster than ``zip`` iterating the array).
+        return dict(zip(self.possible_agents, list(obs), strict=True))
 
     # ----------------------------------------------------------------- render
     def render(self, mode: str | None = None) -> NDArray[np.uint8] | None:

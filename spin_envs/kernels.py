@@ -212,6 +212,35 @@ def _candidates_above(a, lo, home, head, nxt, width, out):  # pragma: no cover -
 
 
 @_inline
+def _row_may_push(x, a, home, head, nxt, width, reach2):  # pragma: no cover - compiled
+    """Whether any agent ``b > a`` in the 3 × 3 cells around ``a`` is within reach of it now.
+
+    Most rows push nothing; then no position changes within the row and the order of its
+    pairs does not matter, so this unordered, branch-light scan settles the row.
+    """
+    hit = False
+    gx, gy = home[a] // width, home[a] % width
+    for cx in range(max(gx - 1, 0), min(gx + 2, width)):
+        for cy in range(max(gy - 1, 0), min(gy + 2, width)):
+            b = head[cx * width + cy]
+            while b >= 0:
+                hit |= (b > a) & _may_push(x, a, b, reach2)
+                b = nxt[b]
+    return hit
+
+
+@_inline
+def _quiet_since(moved, c, width, then):  # pragma: no cover - compiled
+    """Whether no agent has moved into cell ``c`` or its 8 neighbours at row ``then`` or later."""
+    gx, gy = c // width, c % width
+    latest = -1
+    for cx in range(max(gx - 1, 0), min(gx + 2, width)):
+        for cy in range(max(gy - 1, 0), min(gy + 2, width)):
+            latest = max(latest, moved[cx * width + cy])
+    return latest < then
+
+
+@_inline
 def _room(x, a, home, cell, width, gap, side):  # pragma: no cover - compiled
     """How far agent ``a`` may move before a peer within ``gap`` of it can lie outside its 3 × 3 cells."""
     gx, gy = home[a] // width, home[a] % width
@@ -254,9 +283,19 @@ def _sequential_grid(x, v, gap, limit, factor, side, sweeps):  # pragma: no cove
             prv[head[c]] = i
         head[c] = i
     out = np.empty(n, np.int64)
-    for _ in range(sweeps):
+    # When an agent last moved into each cell (the row number, counted over the sweeps; -1:
+    # never). Row a is settled without a look at its pairs if nothing in its 3 × 3 cells has
+    # moved since row a of the previous sweep: then a and every peer within reach of it
+    # stand where they stood when that row found no pair to push, and nothing pushes now.
+    moved = np.full(width * width, -1, np.int64)
+    for sweep in range(sweeps):
         pushed = False
         for a in range(n - 1):
+            now = sweep * n + a
+            if sweep and _quiet_since(moved, home[a], width, now - n):
+                continue
+            if not _row_may_push(x, a, home, head, nxt, width, reach2):
+                continue
             count = _candidates_above(a, a, home, head, nxt, width, out)
             ax, ay = x[a, 0], x[a, 1]
             room = _room(x, a, home, cell, width, gap, side)
@@ -274,6 +313,7 @@ def _sequential_grid(x, v, gap, limit, factor, side, sweeps):  # pragma: no cove
                     pushed = True
                     _relocate(x, a, cell, width, home, head, nxt, prv)
                     _relocate(x, b, cell, width, home, head, nxt, prv)
+                    moved[home[a]] = moved[home[b]] = now
                 k += 1
         if not pushed:
             return

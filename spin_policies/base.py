@@ -10,6 +10,7 @@ relative target entries.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from functools import lru_cache
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -19,6 +20,7 @@ import spin_envs
 from spin_envs.config import WorldConfig
 from spin_envs.core import obs_dim, observation_layout
 from spin_envs.scenarios.base import Scenario
+from spin_policies.targets import consensus
 
 FloatArray = NDArray[np.float64]
 
@@ -131,7 +133,7 @@ class JointView:
 
     def consensus_targets(self) -> FloatArray:
         """``(M, 2)`` targets as the median of the agents' estimates (robust to noise)."""
-        return np.median(self.targets, axis=0)
+        return consensus(self.targets)
 
 
 def stack_observations(observations: dict[str, Any], ctx: PolicyContext) -> NDArray[np.float64]:
@@ -166,9 +168,15 @@ def joint_view(observations: dict[str, Any], ctx: PolicyContext) -> JointView:
     return view_from_array(stack_observations(observations, ctx), ctx)
 
 
+@lru_cache(maxsize=16)
+def _layout(n_targets: int, k_max: int) -> dict[str, slice]:
+    """:func:`observation_layout`, computed once per layout (read, never written: it is shared)."""
+    return observation_layout(n_targets, k_max)
+
+
 def view_from_array(obs: NDArray[np.float64], ctx: PolicyContext) -> JointView:
     """Parse stacked observations ``(N, obs_dim)`` into a :class:`JointView`."""
-    lay = observation_layout(ctx.n_targets, ctx.k_max)
+    lay = _layout(ctx.n_targets, ctx.k_max)
     pos = obs[:, lay["position"]]
     n = ctx.n_agents
     return JointView(
@@ -317,7 +325,7 @@ class BasePolicy:
                 f"with N={self.context.n_agents} (expected ({self.context.n_agents}, {self.context.obs_dim}))"
             )
         actions, self._distribution = self._act(view_from_array(stacked, self.context))
-        return np.clip(actions, 0.0, 1.0)
+        return np.asarray(actions).clip(0.0, 1.0)  # the method: half the cost of np.clip at (N, 5)
 
     def behaviour_distribution(self) -> FloatArray | None:
         """``(N, 5)`` distribution over ``[N, S, E, W, pin]`` behind the last action."""

@@ -58,19 +58,57 @@ def consensus(targets: FloatArray) -> FloatArray:
     raise ValueError(f"targets has shape {t.shape}: expected (M, 2) or (N, M, 2)")
 
 
-def _median_over_agents(t: FloatArray) -> FloatArray:
-    """``np.median(t, axis=0)`` of ``(N, M, 2)`` estimates, bit for bit, without its per-call overhead.
+@numba.njit(cache=True, nogil=True)
+def _median_over_agents(t: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+    """``np.median(t, axis=0)`` of ``(N, M, 2)`` estimates ``→ (M, 2)``, bit for bit, compiled.
 
-    The same partition and the same mean of the two middle values (``(a + b)·0.5`` rounds
-    exactly like ``np.mean`` of two numbers); ``np.median``'s own bookkeeping costs more than
-    the work at the swarm sizes SPIN runs every step.
+    The same order statistics (a selection in each column) and the same mean of the two
+    middle values (``(a + b)·0.5`` rounds exactly like ``np.mean`` of two numbers): at the
+    swarm sizes SPIN runs every step, ``np.median``'s own bookkeeping costs more than the work.
     """
-    n = len(t)
+    n, m, c = t.shape
     half = n // 2
-    if n % 2:
-        return np.partition(t, half, axis=0)[half]
-    part = np.partition(t, (half - 1, half), axis=0)
-    return (part[half - 1] + part[half]) * 0.5
+    column = np.empty(n)
+    out = np.empty((m, c))
+    for j in range(m):
+        for k in range(c):
+            for i in range(n):
+                column[i] = t[i, j, k]
+            upper = _select(column, half)
+            if n % 2:
+                out[j, k] = upper
+            else:  # the other middle value: the largest of the lower half, which _select left below
+                out[j, k] = (column[:half].max() + upper) * 0.5
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _select(values: FloatArray, kth: int) -> float:  # pragma: no cover - compiled
+    """The ``kth`` smallest of ``values`` (0-based; Hoare's selection, in place).
+
+    Afterwards ``values[:kth]`` holds the ``kth`` smallest, as after ``np.partition``.
+    numba's own ``np.partition`` costs ~5 µs a call, more than the whole stage at N = 10.
+    """
+    lo, hi = 0, len(values) - 1
+    while lo < hi:
+        pivot = values[(lo + hi) // 2]
+        i, j = lo, hi
+        while i <= j:
+            while values[i] < pivot:
+                i += 1
+            while values[j] > pivot:
+                j -= 1
+            if i <= j:
+                values[i], values[j] = values[j], values[i]
+                i += 1
+                j -= 1
+        if kth <= j:
+            hi = j
+        elif kth >= i:
+            lo = i
+        else:
+            break
+    return values[kth]
 
 
 def _own_estimate(targets: FloatArray, index: IntArray) -> FloatArray:
@@ -104,11 +142,21 @@ def anchor_ranking(positions: FloatArray, anchors: FloatArray) -> IntArray:
     """
     if len(positions) > DENSE_MAX:
         gap, _ = cKDTree(positions).query(anchors, k=1)
-    else:
-        dx = anchors[:, 0:1] - positions[:, 0]  # (M, N), one array per coordinate (cheaper than (M, N, 2))
-        dy = anchors[:, 1:2] - positions[:, 1]
-        gap = np.sqrt(dx * dx + dy * dy).min(axis=1)
-    return np.argsort(-gap, kind="stable")
+        return np.argsort(-gap, kind="stable")
+    return _dense_anchor_ranking(np.ascontiguousarray(positions), np.ascontiguousarray(anchors))
+
+
+@numba.njit(cache=True, nogil=True)
+def _dense_anchor_ranking(x: FloatArray, anchors: FloatArray) -> IntArray:  # pragma: no cover - compiled
+    """:func:`anchor_ranking` from all anchor–agent distances ``√(dx² + dy²)`` (N ≤ DENSE_MAX)."""
+    gap = np.empty(len(anchors))
+    for j in range(len(anchors)):
+        best = np.inf
+        for i in range(len(x)):
+            dx, dy = anchors[j, 0] - x[i, 0], anchors[j, 1] - x[i, 1]
+            best = min(best, math.sqrt(dx * dx + dy * dy))
+        gap[j] = best
+    return np.argsort(-gap, kind="mergesort")  # mergesort is numba's stable sort
 
 
 def ranked_anchor_indices(positions: FloatArray, anchors: FloatArray) -> IntArray:
@@ -119,6 +167,19 @@ def ranked_anchor_indices(positions: FloatArray, anchors: FloatArray) -> IntArra
 def _ranked_anchor_indices(x: FloatArray, a: FloatArray) -> IntArray:
     order = anchor_ranking(x, consensus(a))
     return order[np.arange(len(x)) % len(order)]
+
+
+@numba.njit(cache=True, nogil=True)
+def _dense_ranked_goals(x: FloatArray, estimates: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+    """:func:`ranked_anchor_goals` for ``(N, M, 2)`` estimates and N ≤ DENSE_MAX in one call
+    (the consensus, its ranking and each agent's own estimate; at N = 10 a dozen array calls
+    cost more than the work)."""
+    order = _dense_anchor_ranking(x, _median_over_agents(estimates))
+    out = np.empty((len(x), 2))
+    for i in range(len(x)):
+        j = order[i % len(order)]
+        out[i, 0], out[i, 1] = estimates[i, j, 0], estimates[i, j, 1]
+    return out
 
 
 def ranked_anchor_goals(positions: FloatArray, anchors: FloatArray) -> FloatArray:
@@ -133,6 +194,8 @@ def ranked_anchor_goals(positions: FloatArray, anchors: FloatArray) -> FloatArra
         goals: ``(N, 2)``.
     """
     x, a = _check_inputs(positions, anchors, "anchors")
+    if a.ndim == 3 and len(x) <= DENSE_MAX:
+        return _dense_ranked_goals(np.ascontiguousarray(x), np.ascontiguousarray(a))
     return _own_estimate(a, _ranked_anchor_indices(x, a))
 
 

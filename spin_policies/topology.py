@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
 import igraph
+import numba
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
@@ -66,28 +67,55 @@ def _squared_distances(positions: FloatArray) -> FloatArray:
 
 
 def _dense_mutual(positions: FloatArray, radius: float, k: int) -> NDArray[np.bool_]:
-    """``(N, N)`` symmetric adjacency of the mutual capped kNN graph, from dense distances.
+    """``(N, N)`` symmetric adjacency of the mutual capped kNN graph, from dense distances."""
+    adjacency, _ = _dense_mutual_kernel(np.ascontiguousarray(positions, dtype=np.float64), radius * radius, k)
+    return adjacency
 
-    Equals the edges of :func:`knn_within` kept from both ends: when no agent has more
-    than ``k`` peers within ``radius`` the cap cuts nothing and the radius test alone
-    decides, so the cap is only applied to the rows of crowded agents.
+
+@numba.njit(cache=True, nogil=True)
+def _dense_mutual_kernel(x: FloatArray, r2: float, k: int) -> tuple[NDArray[np.bool_], IntArray]:  # pragma: no cover
+    """Adjacency ``(N, N)`` and degrees ``(N,)`` of the mutual capped kNN graph (compiled).
+
+    Equals the edges of :func:`knn_within` kept from both ends: when an agent has at most
+    ``k`` peers within ``radius`` (``r2 = radius²``, inclusive) the cap cuts nothing and
+    the radius test alone decides; for a crowded agent, knn_within's stable sort keeps what
+    lies below the ``k``-th smallest squared distance and, of the peers at exactly that
+    distance, the lowest indices, so a partition of the row finds that distance in O(N)
+    instead of sorting it. Squared distances are ``dx² + dy²`` as in :func:`knn_within`.
     """
-    d2 = _squared_distances(positions)
-    keep = d2 <= radius * radius
-    if k < 1:
-        return np.zeros_like(keep)
-    crowded = np.flatnonzero(keep.sum(axis=1) > k)
-    if len(crowded):
-        # knn_within's stable sort keeps, per row, what lies below the k-th smallest distance
-        # and, of the peers at exactly that distance, the lowest indices: a partition finds
-        # that distance in O(N) instead of sorting the row.
-        rows = d2[crowded]
-        kth = np.partition(rows, k - 1, axis=1)[:, k - 1 : k]
-        below = rows < kth
-        tied = rows == kth
-        room = k - below.sum(axis=1, keepdims=True)
-        keep[crowded] = below | (tied & (np.cumsum(tied, axis=1) <= room))
-    return keep & keep.T
+    n = len(x)
+    keep = np.zeros((n, n), dtype=np.bool_)
+    row = np.empty(n)
+    for i in range(n):
+        inside = 0
+        for j in range(n):
+            dx, dy = x[j, 0] - x[i, 0], x[j, 1] - x[i, 1]
+            row[j] = dx * dx + dy * dy if j != i else np.inf
+            inside += row[j] <= r2
+        if k < 1:
+            continue
+        if inside <= k:
+            for j in range(n):
+                keep[i, j] = row[j] <= r2
+            continue
+        kth = np.partition(row.copy(), k - 1)[k - 1]
+        room = k
+        for j in range(n):
+            room -= row[j] < kth
+        for j in range(n):
+            if row[j] < kth:
+                keep[i, j] = True
+            elif row[j] == kth and room > 0:
+                keep[i, j] = True
+                room -= 1
+    degree = np.zeros(n, dtype=np.intp)
+    for i in range(n):
+        for j in range(i + 1, n):
+            both = keep[i, j] and keep[j, i]
+            keep[i, j] = keep[j, i] = both
+            degree[i] += both
+            degree[j] += both
+    return keep, degree
 
 
 def mutual_knn_edges(positions: FloatArray, radius: float, k: int) -> IntArray:
@@ -194,7 +222,7 @@ def mutual_degrees(positions: FloatArray, radius: float = 15.0, k: int = 8) -> I
     """``(N,)`` degrees of the mutual graph, :attr:`Topology.degree` without the edge list."""
     n = len(positions)
     if n <= DENSE_MAX:
-        return _dense_mutual(positions, radius, k).sum(axis=1).astype(np.intp)
+        return _dense_mutual_kernel(np.ascontiguousarray(positions, dtype=np.float64), radius * radius, k)[1]
     edges = mutual_knn_edges(positions, radius, k)
     return np.bincount(edges.ravel(), minlength=n).astype(np.intp)
 

@@ -201,6 +201,26 @@ def test_sequential_exclusion_matches_the_double_loop(n: int, side: float, sweep
         np.testing.assert_allclose(got_v, ref_v, rtol=0, atol=1e-12)
 
 
+@settings(max_examples=20, deadline=None)
+@given(
+    n=st.integers(65, 140),
+    density=st.floats(0.002, 0.05),
+    sweeps=st.integers(2, 8),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_sequential_exclusion_settles_quiet_rows_exactly(n: int, density: float, sweeps: int, seed: int) -> None:
+    """From the second sweep on, rows whose 3 × 3 cells nothing has moved into are skipped:
+    loose to packed swarms over many sweeps, where pushes cascade between neighbouring cells."""
+    side = math.sqrt(n / density)
+    rng = np.random.default_rng(seed)
+    x, v, a = random_state(rng, n, side)
+    cfg = WorldConfig(n_agents=1, arena_size=side, exclusion_sweeps=sweeps, exclusion="sequential")
+    got_x, got_v = core.step_dynamics(x, v, a, cfg)
+    ref_x, ref_v = reference_step_sequential(x, v, a, cfg)
+    np.testing.assert_allclose(got_x, ref_x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got_v, ref_v, rtol=0, atol=1e-12)
+
+
 def test_sequential_exclusion_follows_an_agent_pushed_out_of_its_cells() -> None:
     """Agent 0 is pushed 7 times to the right within its own row, past the cells its
     candidates came from, into a peer (agent 8) that was out of reach at the row's start."""
