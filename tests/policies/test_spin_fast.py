@@ -4,7 +4,7 @@
 product state; ``contraction="full"`` runs them. Both must give the same actions,
 amplitudes and behaviour distributions to 1e-12, on the prototype's recorded states and on
 random ones. The per-step helpers that replaced slower code (the dense mutual graph, the
-median over agents, the cached ring) are checked against the code they replaced.
+median over agents, the compiled anchor ranking, the cached ring) are checked against the code they replaced.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import spin_envs
 from spin_policies import tensor
 from spin_policies.base import PolicyContext
 from spin_policies.spin import SpinConfig, SpinPolicy, density_coherence, product_coherence
-from spin_policies.targets import _median_over_agents, consensus, tracking_ring
+from spin_policies.targets import _median_over_agents, anchor_ranking, consensus, ranked_anchor_goals, tracking_ring
 from spin_policies.topology import build_topology, knn_within, maximal_cliques, mutual_degrees, mutual_knn_edges
 
 GOLDEN = np.load(Path(__file__).parents[1] / "data" / "golden_prototype_n10.npz")
@@ -194,6 +194,29 @@ def test_median_over_agents_is_numpy_median_bit_for_bit(n: int, m: int, seed: in
         t = np.round(t / 10.0)
     np.testing.assert_array_equal(_median_over_agents(t), np.median(t, axis=0))
     np.testing.assert_array_equal(consensus(t), np.median(t, axis=0))
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(1, 128), m=st.integers(1, 12), seed=st.integers(0, 2**32 - 1), lattice=st.booleans())
+def test_compiled_anchor_ranking_is_the_stable_numpy_sort(n: int, m: int, seed: int, lattice: bool) -> None:
+    """Gaps ``√(dx² + dy²)`` to the nearest agent, largest first, equal gaps by anchor index
+    (a lattice of agents and anchors gives many exactly equal gaps); and each agent's goal is
+    its own estimate of ranked anchor ``i mod M``."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(0.0, 100.0, size=(n, 2))
+    anchors = rng.uniform(0.0, 100.0, size=(m, 2))
+    if lattice:
+        x, anchors = np.round(x / 10.0) * 10.0, np.round(anchors / 10.0) * 10.0
+    dx = anchors[:, None, 0] - x[None, :, 0]
+    dy = anchors[:, None, 1] - x[None, :, 1]
+    expected = np.argsort(-np.sqrt(dx * dx + dy * dy).min(axis=1), kind="stable")
+    np.testing.assert_array_equal(anchor_ranking(x, anchors), expected)
+    estimates = anchors + rng.normal(0.0, 0.5, size=(n, m, 2))
+    order = np.argsort(
+        -np.sqrt(((np.median(estimates, axis=0)[:, None] - x[None]) ** 2).sum(-1)).min(axis=1), kind="stable"
+    )
+    chosen = order[np.arange(n) % m]
+    np.testing.assert_array_equal(ranked_anchor_goals(x, estimates), estimates[np.arange(n), chosen])
 
 
 @pytest.mark.parametrize("n", [1, 7, 10, 100])
