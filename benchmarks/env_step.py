@@ -25,8 +25,9 @@ under a "goal rush" (every agent at full acceleration towards its nearest target
 first registered scenario whose targets are goals, MultiGoal: the swarm piles onto a few
 points), then the goal-rush figure again for more sweeps (``exclusion_sweeps=``).
 
-Targets on a 2-core CPU: N = 10,000 under 30 ms per step, at least 100× faster than
-mpe2 at N = 100, and growth from N = 1,000 to 10,000 no worse than N^1.2.
+Targets on a 2-core CPU: N = 10,000 under 30 ms per step (``step_arrays`` at the paper's
+density, and the PettingZoo dict ``step`` in the crowded 1,000 × 1,000 arena), at least
+100× faster than mpe2 at N = 100, and growth from N = 1,000 to 10,000 no worse than N^1.2.
 """
 
 from __future__ import annotations
@@ -335,6 +336,9 @@ def main(argv: list[str] | None = None) -> None:
     if (10000, "paper") in by:
         r = by[10000, "paper"]
         checks.append(("N = 10,000 step ≤ 30 ms (paper density, step_arrays, wall)", r.arrays.wall <= 30.0))
+    if (10000, "crowded") in by:
+        r = by[10000, "crowded"]
+        checks.append(("N = 10,000 dict step ≤ 30 ms (crowded, arena 1,000, wall)", r.dicts.wall <= 30.0))
     if (100, "paper") in by and mpe2.get(100):
         checks.append(
             (
