@@ -1,0 +1,40 @@
+"""Compiled kernels of the world core: one call advances every copy of a batched world.
+
+Every kernel takes stacked arrays with a leading copy axis ``E`` — positions and velocities
+``(E, N, 2)`` float64, actions ``(E, N, 5)`` float64 — and loops over copies and agents in
+compiled code (numba, no ``fastmath``: the arithmetic is IEEE double, in the same order as
+the plain Python loops in ``tests/envs``, so results are reproducible bit for bit).
+
+Neighbourhoods: small swarms (``N <= DENSE_MAX``) scan every pair; larger ones bin agents
+into a uniform grid of cells at least one query radius wide (a counting sort, linear in
+``N``) and scan the 3 × 3 cells around each agent. Both give the same result: every
+neighbour search breaks ties by agent index.
+
+Modules: :mod:`~spin_envs.kernels.grid` (the cell grid and the compile settings),
+:mod:`~spin_envs.kernels.motion` (velocity update, wall bounce, the vectorized exclusion),
+:mod:`~spin_envs.kernels.sequential` (the prototype's pair-by-pair exclusion),
+:mod:`~spin_envs.kernels.observe` (peer search and observations),
+:mod:`~spin_envs.kernels.points` (nearest targets, the action check, lattice owners) and
+:mod:`~spin_envs.kernels.stress` (observation noise and dropout).
+"""
+
+from spin_envs.kernels.grid import DENSE_MAX
+from spin_envs.kernels.motion import exclusion_vectorized, integrate
+from spin_envs.kernels.observe import nearest_peers, observe
+from spin_envs.kernels.points import action_status, nearest_points, nearest_two
+from spin_envs.kernels.sequential import PUSH_TOLERANCE, exclusion_sequential
+from spin_envs.kernels.stress import stress_observations
+
+__all__ = [
+    "DENSE_MAX",
+    "PUSH_TOLERANCE",
+    "action_status",
+    "exclusion_sequential",
+    "exclusion_vectorized",
+    "integrate",
+    "nearest_peers",
+    "nearest_points",
+    "nearest_two",
+    "observe",
+    "stress_observations",
+]

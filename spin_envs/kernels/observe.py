@@ -1,0 +1,149 @@
+"""Peer search and observations of every copy: dense scans for small swarms, the cell grid above."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from spin_envs.kernels.grid import DENSE_MAX, build_grid, inline, jit
+
+
+@inline
+def _gather_dense(p, i, r2, d2s, js):  # pragma: no cover - compiled
+    """Peers of agent ``i`` within ``√r2`` among all agents of one copy ``p`` ``(N, 2)``, in index order; returns the count."""
+    count = 0
+    xi, yi = p[i, 0], p[i, 1]
+    for j in range(p.shape[0]):
+        dx = p[j, 0] - xi
+        dy = p[j, 1] - yi
+        d2 = dx * dx + dy * dy
+        if d2 <= r2 and j != i:
+            d2s[count] = d2
+            js[count] = j
+            count += 1
+    return count
+
+
+@inline
+def _gather_grid(p, i, r2, d2s, js, cx, cy, start, members, width, sorted_xy):  # pragma: no cover - compiled
+    """Peers of agent ``i`` within ``√r2`` among the 3 × 3 cells around its own (any order); returns the count.
+
+    ``d2s`` and ``js`` need one spare slot: every candidate is written and the count moves
+    on only for a peer, which avoids a mispredicted branch per candidate.
+    """
+    count = 0
+    xi, yi = p[i, 0], p[i, 1]
+    low, high = max(cy[i] - 1, 0), min(cy[i] + 2, width)
+    for gx in range(max(cx[i] - 1, 0), min(cx[i] + 2, width)):
+        # Cells gx·width + gy for consecutive gy are consecutive in ``members``: one range per row.
+        for q in range(start[gx * width + low], start[gx * width + high]):
+            dx = sorted_xy[q, 0] - xi
+            dy = sorted_xy[q, 1] - yi
+            d2 = dx * dx + dy * dy
+            j = members[q]
+            d2s[count] = d2
+            js[count] = j
+            count += (d2 <= r2) & (j != i)
+    return count
+
+
+@inline
+def _rank(d2s, js, count, a):  # pragma: no cover - compiled
+    """Rank of candidate ``a`` by ``(d², index)`` among ``count`` candidates: branch-free, cheaper than sorting a handful."""
+    da, ja = d2s[a], js[a]
+    rank = 0
+    for b in range(count):
+        rank += (d2s[b] < da) | ((d2s[b] == da) & (js[b] < ja))
+    return rank
+
+
+@inline
+def _gather(p, i, r2, d2s, js, cx, cy, start, members, width, sorted_xy):  # pragma: no cover - compiled
+    """Peers of agent ``i`` within ``√r2``: every agent for a small copy (``width == 0``), else the grid's 3 × 3 cells."""
+    if width == 0:
+        return _gather_dense(p, i, r2, d2s, js)
+    return _gather_grid(p, i, r2, d2s, js, cx, cy, start, members, width, sorted_xy)
+
+
+@jit
+def _grid_or_none(p, radius, side):  # pragma: no cover - compiled
+    """The cell grid of a large copy with its positions in cell order ``(N, 2)``, or an empty one
+    (``width == 0``) when every pair is scanned."""
+    if p.shape[0] <= DENSE_MAX:
+        empty = np.empty(0, np.int64)
+        return empty, empty, empty, empty, 0, np.empty((0, 2))
+    cx, cy, start, members, width = build_grid(p, radius, side)
+    # Positions in cell order, so that the scan of a row of cells reads memory in sequence.
+    sorted_xy = np.empty((p.shape[0], 2))
+    for q in range(p.shape[0]):
+        sorted_xy[q, 0] = p[members[q], 0]
+        sorted_xy[q, 1] = p[members[q], 1]
+    return cx, cy, start, members, width, sorted_xy
+
+
+@jit
+def nearest_peers(pos, radius, k, side, index, mask):  # pragma: no cover - compiled
+    """The ``k`` nearest peers of every agent within ``radius`` (inclusive), nearest first, ties by index.
+
+    Args:
+        pos: ``(E, N, 2)`` positions.
+        index: ``(E, N, k)`` int64 output, peer indices (0 in empty slots).
+        mask: ``(E, N, k)`` bool output, True where the slot holds a peer.
+    """
+    n = pos.shape[1]
+    r2 = radius * radius
+    d2s = np.empty(n + 1)  # a spare slot for the branch-free gather
+    js = np.empty(n + 1, np.int64)
+    index[:] = 0
+    mask[:] = False
+    if k == 0 or n < 2:
+        return
+    for e in range(pos.shape[0]):
+        p = pos[e]
+        cx, cy, start, members, width, sorted_xy = _grid_or_none(p, radius, side)
+        for i in range(n):
+            count = _gather(p, i, r2, d2s, js, cx, cy, start, members, width, sorted_xy)
+            for a in range(count):
+                rank = _rank(d2s, js, count, a)
+                if rank < k:
+                    index[e, i, rank] = js[a]
+                    mask[e, i, rank] = True
+
+
+@jit
+def observe(pos, vel, tgt, radius, k, side, obs):  # pragma: no cover - compiled
+    """Write observations ``(E, N, 4 + 2M + 3k)`` float32 of every copy.
+
+    Layout per agent: own position (2), own velocity (2), targets relative to the agent
+    (2M), relative positions of the ``k`` nearest peers within ``radius`` (inclusive;
+    nearest first, ties by index; zero in empty slots) (2k), peer mask (k).
+    """
+    n, m = pos.shape[1], tgt.shape[1]
+    t_end = 4 + 2 * m
+    r2 = radius * radius
+    d2s = np.empty(n + 1)  # a spare slot for the branch-free gather
+    js = np.empty(n + 1, np.int64)
+    for e in range(pos.shape[0]):
+        p = pos[e]
+        cx, cy, start, members, width, sorted_xy = _grid_or_none(p, radius, side)
+        out = obs[e]
+        for i in range(n):
+            row = out[i]  # one agent's row: 1-d indexing in the loops below
+            x, y = p[i, 0], p[i, 1]
+            row[0] = x
+            row[1] = y
+            row[2] = vel[e, i, 0]
+            row[3] = vel[e, i, 1]
+            for q in range(m):
+                row[4 + 2 * q] = tgt[e, q, 0] - x
+                row[5 + 2 * q] = tgt[e, q, 1] - y
+            row[t_end:] = 0.0
+            if k == 0:
+                continue
+            count = _gather(p, i, r2, d2s, js, cx, cy, start, members, width, sorted_xy)
+            for a in range(count):
+                rank = _rank(d2s, js, count, a)
+                if rank < k:
+                    j = js[a]
+                    row[t_end + 2 * rank] = p[j, 0] - x
+                    row[t_end + 2 * rank + 1] = p[j, 1] - y
+                    row[t_end + 2 * k + rank] = 1.0
