@@ -6,7 +6,15 @@ import math
 
 import numpy as np
 
-from spin_envs.kernels.grid import DENSE_MAX, build_grid, jit, later_candidates
+from spin_envs.kernels.grid import DENSE_MAX, build_grid, inline, jit, later_candidates
+
+
+@inline
+def _bounce(p, v, side, wall_bounce):  # pragma: no cover - compiled
+    """One coordinate ``p`` outside ``[0, side]`` clamped onto the wall, its velocity ``v`` × ``wall_bounce``."""
+    if p < 0.0 or p > side:
+        return min(max(p, 0.0), side), v * wall_bounce
+    return p, v
 
 
 @jit
@@ -28,16 +36,23 @@ def integrate(pos, vel, act, retention, gain, max_speed, side, wall_bounce):  # 
                 f = max_speed / math.sqrt(speed2)
                 vx *= f
                 vy *= f
-            x = pos[e, i, 0] + vx
-            y = pos[e, i, 1] + vy
-            if x < 0.0 or x > side:
-                x = min(max(x, 0.0), side)
-                vx *= wall_bounce
-            if y < 0.0 or y > side:
-                y = min(max(y, 0.0), side)
-                vy *= wall_bounce
+            x, vx = _bounce(pos[e, i, 0] + vx, vx, side, wall_bounce)
+            y, vy = _bounce(pos[e, i, 1] + vy, vy, side, wall_bounce)
             pos[e, i, 0], pos[e, i, 1] = x, y
             vel[e, i, 0], vel[e, i, 1] = vx, vy
+
+
+@inline
+def _record_if_close(x, a, b, gap2, pairs, count):  # pragma: no cover - compiled
+    """Append ``(a, b)`` to ``pairs`` if closer than ``√gap2``; returns the new count, -1 if ``pairs`` is full."""
+    dx = x[a, 0] - x[b, 0]
+    dy = x[a, 1] - x[b, 1]
+    if dx * dx + dy * dy >= gap2:
+        return count
+    if count == pairs.shape[0]:
+        return -1
+    pairs[count, 0], pairs[count, 1] = a, b
+    return count + 1
 
 
 @jit
@@ -49,27 +64,18 @@ def _overlapping_pairs(x, gap, side, pairs):  # pragma: no cover - compiled
     if n <= DENSE_MAX:
         for a in range(n - 1):
             for b in range(a + 1, n):
-                dx = x[a, 0] - x[b, 0]
-                dy = x[a, 1] - x[b, 1]
-                if dx * dx + dy * dy < gap2:
-                    if count == pairs.shape[0]:
-                        return -1
-                    pairs[count, 0], pairs[count, 1] = a, b
-                    count += 1
+                count = _record_if_close(x, a, b, gap2, pairs, count)
+                if count < 0:
+                    return -1
         return count
     cx, cy, start, members, width = build_grid(x, gap, side)
     out = np.empty(n, np.int64)
     for a in range(n - 1):
         m = later_candidates(a, cx, cy, start, members, width, out)
         for k in range(m):
-            b = out[k]
-            dx = x[a, 0] - x[b, 0]
-            dy = x[a, 1] - x[b, 1]
-            if dx * dx + dy * dy < gap2:
-                if count == pairs.shape[0]:
-                    return -1
-                pairs[count, 0], pairs[count, 1] = a, b
-                count += 1
+            count = _record_if_close(x, a, out[k], gap2, pairs, count)
+            if count < 0:
+                return -1
     return count
 
 
@@ -116,14 +122,8 @@ def _jacobi_copy(x, v, gap, factor, side, wall_bounce, sweeps):  # pragma: no co
             f = math.pow(factor, float(count_of[i]))
             vx = v[i, 0] * f
             vy = v[i, 1] * f
-            px = x[i, 0] + shift[i, 0]
-            py = x[i, 1] + shift[i, 1]
-            if px < 0.0 or px > side:
-                px = min(max(px, 0.0), side)
-                vx *= wall_bounce
-            if py < 0.0 or py > side:
-                py = min(max(py, 0.0), side)
-                vy *= wall_bounce
+            px, vx = _bounce(x[i, 0] + shift[i, 0], vx, side, wall_bounce)
+            py, vy = _bounce(x[i, 1] + shift[i, 1], vy, side, wall_bounce)
             x[i, 0], x[i, 1] = px, py
             v[i, 0], v[i, 1] = vx, vy
 
