@@ -29,8 +29,9 @@ from leaderboard.parallel import run_sweep
 from leaderboard.scenarios import ordered_scenarios, resolve, scenario_label
 from leaderboard.site import write_manifest
 from leaderboard.stats import Interval, iqm_interval, versus
-from leaderboard.store import ResultStore, write_study_tables
+from leaderboard.store import ResultStore
 from leaderboard.sweeps import ALL_SCENARIOS
+from leaderboard.table_files import write_study_tables
 
 __all__ = ["PRESETS", "VARIANTS", "AblationConfig", "Variant", "ablation_figure", "ablation_plan", "ablation_table"]
 

@@ -35,8 +35,9 @@ from leaderboard.parallel import DEFAULT_EPISODE_TIMEOUT, run_sweep
 from leaderboard.scenarios import metric_axis_label, ordered_scenarios, resolve, scenario_label
 from leaderboard.site import write_manifest
 from leaderboard.stats import iqm_interval
-from leaderboard.store import ResultStore, write_study_tables
+from leaderboard.store import ResultStore
 from leaderboard.sweeps import ALL_SCENARIOS
+from leaderboard.table_files import write_study_tables
 
 __all__ = ["DESCRIPTION", "PRESET_SEEDS", "add_arguments", "budget_figure", "config_from_args", "main"]
 

@@ -40,8 +40,9 @@ from leaderboard.parallel import SweepResult, run_sweep  # noqa: E402
 from leaderboard.presets import preset_config  # noqa: E402
 from leaderboard.site import write_manifest  # noqa: E402
 from leaderboard.starts import compare_with_recorded  # noqa: E402
-from leaderboard.store import ResultStore, format_markdown_table, summarize, write_table  # noqa: E402
+from leaderboard.store import ResultStore  # noqa: E402
 from leaderboard.sweeps import build_plan  # noqa: E402
+from leaderboard.table_files import format_markdown_table, summarize, write_table  # noqa: E402
 from leaderboard.tensor_bench import run_tensor_bench  # noqa: E402
 
 EXIT_OK, EXIT_FAILED_CELLS, EXIT_USAGE, EXIT_NOTHING_WRITTEN, EXIT_IN_USE, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130

@@ -12,7 +12,7 @@ Per-episode record (one JSON object in ``results.jsonl``):
   ``dropout_rate``, ``coupling`` (SPIN only), ``variant`` (non-default options, else null),
   ``starts`` (the label of a recorded start set, :mod:`leaderboard.starts`, else null; then
   ``seed`` is the trial index and ``start`` holds the trial and the recorder's seed);
-- metrics, top level (so that :func:`leaderboard.store.summarize` aggregates them):
+- metrics, top level (so that :func:`leaderboard.table_files.summarize` aggregates them):
   ``initial``/``final`` task metric (the scenario's ``task_metric``), ``improvement``
   (``initial − final``, or ``final − initial`` where the metric's direction is ``"max"``, as
   Coverage's), ``p90``/``mad`` of the final per-agent distances to the nearest target point

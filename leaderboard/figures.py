@@ -25,7 +25,7 @@ from leaderboard.scenarios import (  # noqa: E402
     scenario_label,
     stress_columns,
 )
-from leaderboard.store import load_paper_table  # noqa: E402
+from leaderboard.table_files import load_paper_table  # noqa: E402
 from leaderboard.tables import group_records, label  # noqa: E402
 
 __all__ = [

@@ -52,8 +52,8 @@ from leaderboard.evaluate import provenance
 from leaderboard.factories import build_policy, display_name, is_third_party
 from leaderboard.figures import _colours  # the same colour per method as every other figure
 from leaderboard.scenarios import ordered_scenarios, scenario_label
-from leaderboard.store import format_markdown_table, write_table
 from leaderboard.sweeps import DEFAULT_POLICIES, ROBUSTNESS_SCENARIOS, validate_scenario
+from leaderboard.table_files import format_markdown_table, write_table
 
 __all__ = ["CSV_COLUMNS", "DEFAULT_SCENARIOS", "Cell", "LatencyConfig", "measure", "plan", "run_latency", "state_bytes"]
 

@@ -26,7 +26,7 @@ from leaderboard import metrics as M
 from leaderboard.figures import _colours  # the same colour per method as every other figure
 from leaderboard.scenarios import metric_axis_label, ordered_scenarios, scenario_label
 from leaderboard.stats import CONFIDENCE, probability_of_improvement_tasks, score_distribution_tasks
-from leaderboard.store import write_table
+from leaderboard.table_files import write_table
 from leaderboard.tables import group_records, label
 
 __all__ = [

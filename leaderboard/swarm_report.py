@@ -33,7 +33,7 @@ from leaderboard.factories import display_name  # noqa: E402
 from leaderboard.figures import _colours  # noqa: E402  (the same colour per method as every figure)
 from leaderboard.scenarios import metric_axis_label, scenario_label  # noqa: E402
 from leaderboard.stats import iqm, iqm_interval  # noqa: E402
-from leaderboard.store import format_markdown_table, write_table  # noqa: E402
+from leaderboard.table_files import format_markdown_table, write_table  # noqa: E402
 
 __all__ = ["COLUMNS", "figure", "markdown", "table_rows", "write_tables"]
 

@@ -32,7 +32,7 @@ from leaderboard.safety import SAFETY_COLUMNS, safety_cells
 from leaderboard.scenarios import StressColumn, ordered_scenarios, scenario_label, stress_columns
 from leaderboard.starts import PAPER
 from leaderboard.stats import Interval, iqm_interval
-from leaderboard.store import load_paper_table
+from leaderboard.table_files import load_paper_table
 
 __all__ = [
     "diagnostics_table",

@@ -43,8 +43,9 @@ from leaderboard._io import atomic_write_text
 from leaderboard.evaluate import EpisodeSpec
 from leaderboard.parallel import run_sweep
 from leaderboard.stats import CONFIDENCE, iqm_interval, iqm_range
-from leaderboard.store import ResultStore, episode_key, format_markdown_table, write_table
+from leaderboard.store import ResultStore, episode_key
 from leaderboard.sweeps import DEFAULTS, SweepConfig, build_plan
+from leaderboard.table_files import format_markdown_table, write_table
 from leaderboard.tables import label
 
 __all__ = ["FRESH_SEED_RANGE", "VerifyConfig", "Verdict", "compare", "draw_fresh_seeds", "run_verify"]

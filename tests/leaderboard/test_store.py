@@ -13,16 +13,8 @@ import pytest
 from leaderboard import _io
 from leaderboard import store as store_module
 from leaderboard._io import atomic_write_text
-from leaderboard.store import (
-    CorruptRecordError,
-    ResultStore,
-    episode_key,
-    format_csv_table,
-    format_markdown_table,
-    load_paper_table,
-    summarize,
-    write_table,
-)
+from leaderboard.store import CorruptRecordError, ResultStore, episode_key
+from leaderboard.table_files import format_csv_table, format_markdown_table, load_paper_table, summarize, write_table
 
 
 def record(seed: int = 0, **extra: object) -> dict:
