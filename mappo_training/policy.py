@@ -35,7 +35,7 @@ from mappo_training.checkpoint import (
 )
 from mappo_training.config import TrainConfig
 from mappo_training.networks import actor_net, deterministic_action
-from spin_policies.base import PolicyContext, stack_observations, to_action_dict
+from spin_policies.base import PolicyContext, checked_observations, stack_observations, to_action_dict
 
 __all__ = ["MappoPolicy", "MappoPolicyConfig", "OutOfRangeWarning", "shipped_checkpoint"]
 
@@ -163,13 +163,7 @@ class MappoPolicy:
 
     def act_array(self, obs: NDArray[np.floating]) -> NDArray[np.float32]:
         """Stacked observations ``(N, obs_dim)`` → actions ``(N, 5)`` in ``[0, 1]``."""
-        obs = np.asarray(obs, dtype=np.float32)
-        n, d = self.context.n_agents, self.context.obs_dim
-        if obs.shape != (n, d):
-            raise ValueError(
-                f"observations have shape {obs.shape}: this policy was built for {self.context.scenario} "
-                f"with N={n} (expected ({n}, {d}))"
-            )
+        obs = checked_observations(obs, self.context, np.float32)
         with torch.no_grad():
             x = torch.from_numpy(obs)
             if self.config.deterministic:

@@ -9,6 +9,7 @@ relative target entries.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields
 from functools import lru_cache
 from typing import Any, Protocol, runtime_checkable
@@ -161,6 +162,28 @@ def stack_observations(observations: dict[str, Any], ctx: PolicyContext) -> NDAr
             f"{ctx.n_targets} targets and k_max={ctx.k_max} (size {ctx.obs_dim})"
         )
     return obs
+
+
+def checked_observations(obs: Any, ctx: PolicyContext, dtype: type = np.float64) -> NDArray[Any]:
+    """Stacked observations ``(N, obs_dim)`` as ``dtype``, checked for this policy's shape and finite.
+
+    Raises:
+        ValueError: naming the shape expected, or the agent and entry that is NaN or inf.
+    """
+    stacked: NDArray[Any] = np.asarray(obs, dtype=dtype)
+    if stacked.shape != (ctx.n_agents, ctx.obs_dim):
+        raise ValueError(
+            f"observations have shape {stacked.shape}: this policy was built for {ctx.scenario} "
+            f"with N={ctx.n_agents} (expected ({ctx.n_agents}, {ctx.obs_dim}))"
+        )
+    # One sum finds NaN and inf (and, rarely, an overflow, which the exact check clears).
+    if not math.isfinite(stacked.sum()) and not np.isfinite(stacked).all():
+        row, col = np.argwhere(~np.isfinite(stacked))[0]
+        raise ValueError(
+            f"observation of {ctx.agents[row]} has {stacked[row, col]} at entry {col}: "
+            "expected finite values (the envs never emit NaN or inf)"
+        )
+    return stacked
 
 
 def joint_view(observations: dict[str, Any], ctx: PolicyContext) -> JointView:
@@ -318,12 +341,7 @@ class BasePolicy:
 
     def act_array(self, obs: NDArray[np.floating]) -> FloatArray:
         """Stacked observations ``(N, obs_dim)`` → actions ``(N, 5)`` in ``[0, 1]``."""
-        stacked = np.asarray(obs, dtype=np.float64)
-        if stacked.shape != (self.context.n_agents, self.context.obs_dim):
-            raise ValueError(
-                f"observations have shape {stacked.shape}: this policy was built for {self.context.scenario} "
-                f"with N={self.context.n_agents} (expected ({self.context.n_agents}, {self.context.obs_dim}))"
-            )
+        stacked = checked_observations(obs, self.context, np.float64)
         actions, self._distribution = self._act(view_from_array(stacked, self.context))
         return np.asarray(actions).clip(0.0, 1.0)  # the method: half the cost of np.clip at (N, 5)
 

@@ -60,7 +60,8 @@ def consensus(targets: FloatArray) -> FloatArray:
 
 @numba.njit(cache=True, nogil=True)
 def _median_over_agents(t: FloatArray) -> FloatArray:  # pragma: no cover - compiled
-    """``np.median(t, axis=0)`` of ``(N, M, 2)`` estimates ``→ (M, 2)``, bit for bit, compiled.
+    """``np.median(t, axis=0)`` of finite ``(N, M, 2)`` estimates ``→ (M, 2)``, compiled; bit for
+    bit but for the sign of a zero (``-0.0 == 0.0`` to a selection).
 
     The same order statistics (a selection in each column) and the same mean of the two
     middle values (``(a + b)·0.5`` rounds exactly like ``np.mean`` of two numbers): at the

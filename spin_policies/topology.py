@@ -91,12 +91,12 @@ def _dense_mutual_kernel(x: FloatArray, r2: float, k: int) -> tuple[NDArray[np.b
         for j in range(n):
             dx, dy = x[j, 0] - x[i, 0], x[j, 1] - x[i, 1]
             row[j] = dx * dx + dy * dy if j != i else np.inf
-            inside += row[j] <= r2
+            inside += (row[j] <= r2) & (j != i)  # never itself, even with an infinite radius
         if k < 1:
             continue
         if inside <= k:
             for j in range(n):
-                keep[i, j] = row[j] <= r2
+                keep[i, j] = (row[j] <= r2) & (j != i)
             continue
         kth = np.partition(row.copy(), k - 1)[k - 1]
         room = k

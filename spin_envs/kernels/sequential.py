@@ -140,8 +140,10 @@ def _room(x, a, home, cell, width, gap, side):  # pragma: no cover - compiled
         room = min(room, x[a, 1] - (gy - 1) * cell)
     if gy < width - 1:
         room = min(room, (gy + 2) * cell - x[a, 1])
-    # Less the query radius, and a hair for the rounding of ``x / cell`` at cell borders.
-    return room - gap - 1e-9 * (cell + side)
+    # Less the query radius, and a hair for the rounding of ``x / cell`` at cell borders. Never
+    # below 0 (only an agent outside the arena, given to the kernel directly, could go there):
+    # a negative room would take the candidates again and again without a move.
+    return max(room - gap - 1e-9 * (cell + side), 0.0)
 
 
 @jit
@@ -187,7 +189,9 @@ def _sequential_grid(x, v, gap, limit, factor, side, sweeps):  # pragma: no cove
             ax, ay = x[a, 0], x[a, 1]
             room = _room(x, a, home, cell, width, gap, side)
             k = 0
-            while k < count:
+            while True:
+                # Before each pair, and after the last one too: a peer above the last
+                # candidate may have come within reach if a was pushed out of its cells.
                 if max(abs(x[a, 0] - ax), abs(x[a, 1] - ay)) > room:
                     lo = out[k - 1] if k > 0 else a
                     count = _candidates_above(a, lo, home, head, nxt, width, out)
@@ -195,6 +199,8 @@ def _sequential_grid(x, v, gap, limit, factor, side, sweeps):  # pragma: no cove
                     room = _room(x, a, home, cell, width, gap, side)
                     k = 0
                     continue
+                if k == count:
+                    break
                 b = out[k]
                 if _may_push(x, a, b, reach2) and _push_pair(x, v, a, b, gap, limit, factor, side):
                     pushed = True

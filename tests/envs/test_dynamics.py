@@ -170,7 +170,9 @@ def reference_step_sequential(positions, velocities, actions, cfg: WorldConfig):
         for i in range(len(x)):
             for j in range(i + 1, len(x)):
                 dx, dy = x[i][0] - x[j][0], x[i][1] - x[j][1]
-                dist = math.hypot(dx, dy)
+                dist = float(
+                    np.hypot(dx, dy)
+                )  # C's hypot, as the kernel's (Python's math.hypot can differ in the last bit)
                 if 1e-9 < dist < gap - 1e-6:
                     half = 0.5 * (gap - dist) / dist
                     for k, sign in ((i, 1.0), (j, -1.0)):
@@ -201,10 +203,10 @@ def test_sequential_exclusion_matches_the_double_loop(n: int, side: float, sweep
         np.testing.assert_allclose(got_v, ref_v, rtol=0, atol=1e-12)
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=30, deadline=None)
 @given(
     n=st.integers(65, 140),
-    density=st.floats(0.002, 0.05),
+    density=st.floats(0.002, 0.25),
     sweeps=st.integers(2, 8),
     seed=st.integers(0, 2**32 - 1),
 )
@@ -239,6 +241,50 @@ def test_sequential_exclusion_follows_an_agent_pushed_out_of_its_cells() -> None
     np.testing.assert_allclose(got_x, ref_x, rtol=0, atol=1e-12)
     np.testing.assert_allclose(got_v, ref_v, rtol=0, atol=1e-12)
     assert ref_x[0, 0] > 92.0 and ref_x[8, 0] != x[8, 0]  # the far pair was reached and pushed
+
+
+def test_sequential_exclusion_takes_candidates_again_after_the_last_one() -> None:
+    """Agent 0's last candidate pushes it out of the cells its candidates came from, within
+    reach of agent 4, which lay outside them: the pair (0, 4) must still be visited."""
+    n, side = 100, 160.0
+    x = np.empty((n, 2))
+    x[0] = (87.5, 80.5)  # room 4.5 to the right; each of the three pushes moves agent 0 by 1.75
+    x[1:4] = [(87.0, 80.5), (88.75, 80.5), (90.5, 80.5)]
+    x[4] = (96.5, 80.5)
+    rest = np.arange(n - 5)
+    x[5:] = np.column_stack([4.0 + 8.0 * (rest % 19), 120.0 + 8.0 * (rest // 19)])
+    v, a = np.zeros((n, 2)), np.zeros((n, 5))
+    for sweeps in (1, 3):
+        cfg = WorldConfig(n_agents=1, arena_size=side, exclusion="sequential", exclusion_sweeps=sweeps)
+        got_x, got_v = core.step_dynamics(x, v, a, cfg)
+        ref_x, ref_v = reference_step_sequential(x, v, a, cfg)
+        np.testing.assert_allclose(got_x, ref_x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got_v, ref_v, rtol=0, atol=1e-12)
+    assert ref_x[4, 0] != x[4, 0]  # the pair out of the first cells was pushed
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    n=st.integers(65, 120),
+    spacing=st.floats(0.5, 3.9),
+    start=st.floats(0.0, 8.0),
+    sweeps=st.integers(1, 4),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_sequential_exclusion_in_a_line_pack(n: int, spacing: float, start: float, sweeps: int, seed: int) -> None:
+    """A row of overlapping agents in shuffled index order: pushes carry agents across cell
+    borders within a row, so rows are taken again before, between and after their candidates."""
+    rng = np.random.default_rng(seed)
+    k = min(n, 30)
+    side = 200.0
+    x = np.column_stack([4.0 + 8.0 * (np.arange(n) % 24), 120.0 + 8.0 * (np.arange(n) // 24)])
+    x[:k] = np.column_stack([60.0 + start + spacing * np.arange(k), np.full(k, 80.5)])[rng.permutation(k)]
+    v, a = np.zeros((n, 2)), np.zeros((n, 5))
+    cfg = WorldConfig(n_agents=1, arena_size=side, exclusion="sequential", exclusion_sweeps=sweeps)
+    got_x, got_v = core.step_dynamics(x, v, a, cfg)
+    ref_x, ref_v = reference_step_sequential(x, v, a, cfg)
+    np.testing.assert_allclose(got_x, ref_x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got_v, ref_v, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize(("n", "side"), [(6, 30.0), (60, 80.0), (300, 180.0), (900, 145.0)])

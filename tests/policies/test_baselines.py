@@ -104,6 +104,18 @@ def test_foreign_observations_raise(name: str) -> None:
         policy.act_array(np.zeros((12, 30), np.float32))
 
 
+@pytest.mark.parametrize("name", [*NAMES, "spin", "mappo"])
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_observations_are_refused(name: str, bad: float) -> None:
+    env = make_env("coverage")
+    obs, _ = env.reset(seed=0)
+    policy = spin_policies.make(name, env)
+    obs["agent_6"] = obs["agent_6"].copy()
+    obs["agent_6"][5] = bad
+    with pytest.raises(ValueError, match=r"observation of agent_6 has (nan|inf|-inf) at entry 5: expected finite"):
+        policy.act(obs)
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_missing_agents_are_named(name: str) -> None:
     env = make_env("coverage")

@@ -178,6 +178,16 @@ def test_dense_mutual_graph_matches_the_sorted_lists(n: int, spread: float, k: i
     assert topology.by_size.keys() == maximal_cliques(n, edges).keys()
 
 
+@pytest.mark.parametrize("radius", [np.inf, 1e200])
+def test_an_unbounded_radius_links_no_agent_to_itself(radius: float) -> None:
+    """``radius²`` overflows to inf: every peer is within reach, the agent itself never is."""
+    x = np.array([[0.0, 0.0], [1.0, 0.0], [5.0, 0.0], [5.0, 0.0]])
+    topology = build_topology(x, radius, 8)
+    np.testing.assert_array_equal(topology.degree, [3, 3, 3, 3])
+    np.testing.assert_array_equal(mutual_degrees(x, radius, 8), topology.degree)
+    np.testing.assert_array_equal(mutual_degrees(x, radius, 2), [1, 2, 2, 1])  # the cap: two nearest, kept both ways
+
+
 def test_kd_tree_edges_are_lexicographic() -> None:
     x = np.random.default_rng(4).uniform(0.0, 120.0, size=(300, 2))
     edges = mutual_knn_edges(x, 15.0, 8)
