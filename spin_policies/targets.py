@@ -75,16 +75,16 @@ def _median_over_agents(t: FloatArray) -> FloatArray:  # pragma: no cover - comp
         for k in range(c):
             for i in range(n):
                 column[i] = t[i, j, k]
-            upper = _select(column, half)
+            upper = select_kth(column, half)
             if n % 2:
                 out[j, k] = upper
-            else:  # the other middle value: the largest of the lower half, which _select left below
+            else:  # the other middle value: the largest of the lower half, which select_kth left below
                 out[j, k] = (column[:half].max() + upper) * 0.5
     return out
 
 
 @numba.njit(cache=True, nogil=True)
-def _select(values: FloatArray, kth: int) -> float:  # pragma: no cover - compiled
+def select_kth(values: FloatArray, kth: int) -> float:  # pragma: no cover - compiled
     """The ``kth`` smallest of ``values`` (0-based; Hoare's selection, in place).
 
     Afterwards ``values[:kth]`` holds the ``kth`` smallest, as after ``np.partition``.

@@ -17,6 +17,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from spin_policies.targets import select_kth
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
@@ -66,10 +68,9 @@ def _squared_distances(positions: FloatArray) -> FloatArray:
     return d2
 
 
-def _dense_mutual(positions: FloatArray, radius: float, k: int) -> NDArray[np.bool_]:
-    """``(N, N)`` symmetric adjacency of the mutual capped kNN graph, from dense distances."""
-    adjacency, _ = _dense_mutual_kernel(np.ascontiguousarray(positions, dtype=np.float64), radius * radius, k)
-    return adjacency
+def _dense_mutual(positions: FloatArray, radius: float, k: int) -> tuple[NDArray[np.bool_], IntArray]:
+    """``(N, N)`` symmetric adjacency of the mutual capped kNN graph, from dense distances, and its degrees ``(N,)``."""
+    return _dense_mutual_kernel(np.ascontiguousarray(positions, dtype=np.float64), radius * radius, k)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -80,7 +81,7 @@ def _dense_mutual_kernel(x: FloatArray, r2: float, k: int) -> tuple[NDArray[np.b
     ``k`` peers within ``radius`` (``r2 = radius²``, inclusive) the cap cuts nothing and
     the radius test alone decides; for a crowded agent, knn_within's stable sort keeps what
     lies below the ``k``-th smallest squared distance and, of the peers at exactly that
-    distance, the lowest indices, so a partition of the row finds that distance in O(N)
+    distance, the lowest indices, so a selection in the row finds that distance in O(N)
     instead of sorting it. Squared distances are ``dx² + dy²`` as in :func:`knn_within`.
     """
     n = len(x)
@@ -98,7 +99,7 @@ def _dense_mutual_kernel(x: FloatArray, r2: float, k: int) -> tuple[NDArray[np.b
             for j in range(n):
                 keep[i, j] = (row[j] <= r2) & (j != i)
             continue
-        kth = np.partition(row.copy(), k - 1)[k - 1]
+        kth = select_kth(row.copy(), k - 1)
         room = k
         for j in range(n):
             room -= row[j] < kth
@@ -126,7 +127,7 @@ def mutual_knn_edges(positions: FloatArray, radius: float, k: int) -> IntArray:
     """
     n = len(positions)
     if n <= DENSE_MAX:
-        return _upper_edges(_dense_mutual(positions, radius, k))
+        return _upper_edges(_dense_mutual(positions, radius, k)[0])
     index, mask = knn_within(positions, radius, k)
     src = np.repeat(np.arange(n), index.shape[1])[mask.ravel()]
     dst = index.ravel()[mask.ravel()]
@@ -222,7 +223,7 @@ def mutual_degrees(positions: FloatArray, radius: float = 15.0, k: int = 8) -> I
     """``(N,)`` degrees of the mutual graph, :attr:`Topology.degree` without the edge list."""
     n = len(positions)
     if n <= DENSE_MAX:
-        return _dense_mutual_kernel(np.ascontiguousarray(positions, dtype=np.float64), radius * radius, k)[1]
+        return _dense_mutual(positions, radius, k)[1]
     edges = mutual_knn_edges(positions, radius, k)
     return np.bincount(edges.ravel(), minlength=n).astype(np.intp)
 
@@ -231,8 +232,8 @@ def build_topology(positions: FloatArray, radius: float = 15.0, k: int = 8) -> T
     """Stage 5 of SPIN on the broadcast positions ``(N, 2)``."""
     n = len(positions)
     if n <= DENSE_MAX:
-        adjacency = _dense_mutual(positions, radius, k)
-        return Topology(degree=adjacency.sum(axis=1).astype(np.intp), edges=_upper_edges(adjacency))
+        adjacency, degree = _dense_mutual(positions, radius, k)
+        return Topology(degree=degree, edges=_upper_edges(adjacency))
     edges = mutual_knn_edges(positions, radius, k)
     degree = np.bincount(edges.ravel(), minlength=n) if len(edges) else np.zeros(n, dtype=np.intp)
     return Topology(degree=degree, edges=edges)
