@@ -24,6 +24,7 @@ import numpy as np
 from leaderboard import metrics as M
 from leaderboard._io import folder_lock
 from leaderboard.arena import arena_flags, arena_size_for
+from leaderboard.argtypes import arg_type, positive_int
 from leaderboard.evaluate import EpisodeSpec
 from leaderboard.parallel import run_sweep
 from leaderboard.scenarios import ordered_scenarios, resolve, scenario_label
@@ -253,15 +254,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--preset", choices=sorted(PRESETS), default="default", help="the grid (default: default; see docs/spin.md)"
     )
     p.add_argument("--scenarios", nargs="+", metavar="S", help="scenario names (default: the preset's)")
-    p.add_argument("--n", nargs="+", type=int, metavar="N", help="swarm sizes (default: the preset's)")
-    p.add_argument("--seeds", type=int, metavar="K", help="seeds 0 … K-1 (default: the preset's)")
-    p.add_argument("--steps", type=int, metavar="T", help="horizon (default: 120)")
+    p.add_argument(
+        "--n", nargs="+", type=arg_type(positive_int), metavar="N", help="swarm sizes (default: the preset's)"
+    )
+    p.add_argument("--seeds", type=arg_type(positive_int), metavar="K", help="seeds 0 … K-1 (default: the preset's)")
+    p.add_argument("--steps", type=arg_type(positive_int), metavar="T", help="horizon (default: 120)")
     p.add_argument(
         "--variants", nargs="+", choices=[v.label for v in VARIANTS], metavar="V", help="variant labels (default: all)"
     )
     arena_flags(p)
     p.add_argument("--out", type=Path, default=Path("results/ablation"), help="output folder")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (default: 1)")
+    p.add_argument("--workers", type=arg_type(positive_int), default=1, help="worker processes (default: 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-figures", action="store_true", help="no PNG figure")
 
@@ -272,18 +275,12 @@ def config_from_args(args: argparse.Namespace) -> AblationConfig:
     changes: dict[str, Any] = {}
     if args.scenarios:
         changes["scenarios"] = tuple(resolve(s).name for s in args.scenarios)
-    if args.n:
-        if min(args.n) < 1:
-            raise ValueError(f"--n {args.n} is invalid: expected integers >= 1")
+    if args.n:  # --n, --seeds and --steps are integers >= 1 (argparse checks them)
         changes["n_agents"] = tuple(args.n)
     if args.seeds is not None:
-        if args.seeds < 1:
-            raise ValueError(f"--seeds {args.seeds} is invalid: expected an integer >= 1")
         changes["seeds"] = tuple(range(args.seeds))
         changes["interference_seeds"] = None
     if args.steps is not None:
-        if args.steps < 1:
-            raise ValueError(f"--steps {args.steps} is invalid: expected an integer >= 1")
         changes["steps"] = args.steps
     if args.variants:
         changes["variants"] = tuple(args.variants)

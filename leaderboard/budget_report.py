@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from leaderboard._io import FolderInUse, folder_lock
-from leaderboard.argtypes import arg_type, positive_int
+from leaderboard.argtypes import arg_type, positive_float, positive_int
 from leaderboard.budget import (
     DEFAULT_REFERENCES,
     BudgetConfig,
@@ -135,7 +135,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--references",
         nargs="+",
-        type=validate_policy_name,
+        type=arg_type(validate_policy_name),
         default=list(DEFAULT_REFERENCES),
         metavar="P",
         help=f"policies drawn as horizontal lines (default: {' '.join(DEFAULT_REFERENCES)})",
@@ -167,7 +167,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     h.add_argument(
         "--episode-timeout",
-        type=float,
+        type=arg_type(positive_float),
         default=DEFAULT_EPISODE_TIMEOUT,
         metavar="SECONDS",
         help=f"fail an episode that takes longer (default: {DEFAULT_EPISODE_TIMEOUT:g})",

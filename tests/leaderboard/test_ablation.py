@@ -58,3 +58,21 @@ def test_cli_writes_table_figure_and_manifest(tmp_path) -> None:
     # A rerun reuses every episode.
     assert main(argv) == 0
     assert len((out / "results.jsonl").read_text().splitlines()) == 9
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["ablation", "--n", "0"], "argument --n: expected an integer >= 1, got '0'"),
+        (["ablation", "--seeds", "-1"], "argument --seeds: expected an integer >= 1, got '-1'"),
+        (["ablation", "--steps", "x"], "argument --steps: invalid literal for int() with base 10: 'x'"),
+        (["ablation", "--workers", "0"], "argument --workers: expected an integer >= 1, got '0'"),
+        (["budget", "--episode-timeout", "-3"], "argument --episode-timeout: expected a finite number > 0, got '-3'"),
+        (["budget", "--references", "nope:"], "argument --references: policy 'nope:' is invalid"),
+    ],
+)
+def test_bad_study_flags_are_usage_errors(argv: list[str], message: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
