@@ -75,6 +75,12 @@ def _relocate(x, i, cell, width, home, head, nxt, prv):  # pragma: no cover - co
         head[old] = nxt[i]
     if nxt[i] >= 0:
         prv[nxt[i]] = prv[i]
+    _push_front(i, c, home, head, nxt, prv)
+
+
+@inline
+def _push_front(i, c, home, head, nxt, prv):  # pragma: no cover - compiled
+    """Put agent ``i`` at the front of cell ``c``'s list."""
     home[i] = c
     prv[i] = -1
     nxt[i] = head[c]
@@ -165,12 +171,7 @@ def _sequential_grid(x, v, gap, limit, factor, side, sweeps):  # pragma: no cove
     prv = np.full(n, -1, np.int64)
     home = np.empty(n, np.int64)
     for i in range(n):
-        c = _cell_of(x, i, cell, width)
-        home[i] = c
-        nxt[i] = head[c]
-        if head[c] >= 0:
-            prv[head[c]] = i
-        head[c] = i
+        _push_front(i, _cell_of(x, i, cell, width), home, head, nxt, prv)
     out = np.empty(n, np.int64)
     # When an agent last moved into each cell (the row number, counted over the sweeps; -1:
     # never). Row a is settled without a look at its pairs if nothing in its 3 × 3 cells has
