@@ -51,7 +51,8 @@ def reference_step(positions, velocities, actions, cfg: WorldConfig):
         u = (right - left, up - down)
         for axis in (0, 1):
             v[k][axis] = cfg.velocity_retention * v[k][axis] + cfg.accel_gain * u[axis]
-        speed = math.sqrt(v[k][0] ** 2 + v[k][1] ** 2)
+        # Products, not ``** 2``: Python's float power is C's pow, which can differ from x·x in the last bit.
+        speed = math.sqrt(v[k][0] * v[k][0] + v[k][1] * v[k][1])
         if speed > cfg.max_speed:
             v[k] = [v[k][0] * (cfg.max_speed / speed), v[k][1] * (cfg.max_speed / speed)]
         x[k] = [x[k][0] + v[k][0], x[k][1] + v[k][1]]
@@ -61,7 +62,7 @@ def reference_step(positions, velocities, actions, cfg: WorldConfig):
             (i, j)
             for i in range(n)
             for j in range(i + 1, n)
-            if (x[i][0] - x[j][0]) ** 2 + (x[i][1] - x[j][1]) ** 2 < gap * gap
+            if (x[i][0] - x[j][0]) * (x[i][0] - x[j][0]) + (x[i][1] - x[j][1]) * (x[i][1] - x[j][1]) < gap * gap
         ]
         if not pairs:
             break
