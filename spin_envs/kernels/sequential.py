@@ -105,16 +105,30 @@ def _candidates_above(a, lo, home, head, nxt, width, out):  # pragma: no cover -
 
 
 @inline
-def _row_may_push(x, a, home, head, nxt, width, reach2):  # pragma: no cover - compiled
-    """Whether any agent ``b > a`` in the 3 × 3 cells around ``a`` is within reach of it now.
+def _quadrant(x, a, home, cell, width):  # pragma: no cover - compiled
+    """The 2 × 2 cells that hold every agent within ``gap`` of agent ``a``: ``(x0, x1, y0, y1)`` ranges.
+
+    Cells are more than ``2·gap`` wide, so a peer within ``gap`` lies in ``a``'s cell or in
+    the neighbour on ``a``'s side of the cell's centre line, along each axis: 4 cells to
+    scan instead of 9. (Clamped border cells hold agents outside the arena too, on the right side.)
+    """
+    gx, gy = home[a] // width, home[a] % width
+    x0 = gx - 1 if x[a, 0] < (gx + 0.5) * cell else gx
+    y0 = gy - 1 if x[a, 1] < (gy + 0.5) * cell else gy
+    return max(x0, 0), min(x0 + 2, width), max(y0, 0), min(y0 + 2, width)
+
+
+@inline
+def _row_may_push(x, a, home, head, nxt, cell, width, reach2):  # pragma: no cover - compiled
+    """Whether any agent ``b > a`` is within reach of agent ``a`` now.
 
     Most rows push nothing; then no position changes within the row and the order of its
     pairs does not matter, so this unordered, branch-light scan settles the row.
     """
     hit = False
-    gx, gy = home[a] // width, home[a] % width
-    for cx in range(max(gx - 1, 0), min(gx + 2, width)):
-        for cy in range(max(gy - 1, 0), min(gy + 2, width)):
+    x0, x1, y0, y1 = _quadrant(x, a, home, cell, width)
+    for cx in range(x0, x1):
+        for cy in range(y0, y1):
             b = head[cx * width + cy]
             while b >= 0:
                 hit |= (b > a) & _may_push(x, a, b, reach2)
@@ -123,14 +137,17 @@ def _row_may_push(x, a, home, head, nxt, width, reach2):  # pragma: no cover - c
 
 
 @inline
-def _quiet_since(moved, c, width, then):  # pragma: no cover - compiled
-    """Whether no agent has moved into cell ``c`` or its 8 neighbours at row ``then`` or later."""
-    gx, gy = c // width, c % width
-    latest = -1
-    for cx in range(max(gx - 1, 0), min(gx + 2, width)):
-        for cy in range(max(gy - 1, 0), min(gy + 2, width)):
-            latest = max(latest, moved[cx * width + cy])
-    return latest < then
+def _mark_near(x, i, home, head, nxt, cell, width, reach2, dirty, now):  # pragma: no cover - compiled
+    """Mark agent ``i``, just moved, and every agent now within reach of it, with row ``now``."""
+    x0, x1, y0, y1 = _quadrant(x, i, home, cell, width)
+    for cx in range(x0, x1):
+        for cy in range(y0, y1):
+            j = head[cx * width + cy]
+            while j >= 0:
+                if _may_push(x, i, j, reach2):
+                    dirty[j] = now
+                j = nxt[j]
+    dirty[i] = now
 
 
 @inline
@@ -166,25 +183,26 @@ def _sequential_grid(x, v, gap, limit, factor, side, sweeps):  # pragma: no cove
     # axis: finer grids cost more to clear than they save.
     cell = max(2.0 * gap * 1.000001, side / min(1023.0, max(1.0, 2.0 * math.sqrt(n))))
     width = int(side / cell) + 1
-    head = np.full(width * width, -1, np.int64)
-    nxt = np.full(n, -1, np.int64)
-    prv = np.full(n, -1, np.int64)
-    home = np.empty(n, np.int64)
+    # int32 links: half the memory of int64, and the scans are bound by its latency.
+    head = np.full(width * width, -1, np.int32)
+    nxt = np.full(n, -1, np.int32)
+    prv = np.full(n, -1, np.int32)
+    home = np.empty(n, np.int32)
     for i in range(n):
         _push_front(i, _cell_of(x, i, cell, width), home, head, nxt, prv)
     out = np.empty(n, np.int64)
-    # When an agent last moved into each cell (the row number, counted over the sweeps; -1:
-    # never). Row a is settled without a look at its pairs if nothing in its 3 × 3 cells has
-    # moved since row a of the previous sweep: then a and every peer within reach of it
-    # stand where they stood when that row found no pair to push, and nothing pushes now.
-    moved = np.full(width * width, -1, np.int64)
+    # The last row (counted over the sweeps; -1: never) at which each agent moved or another
+    # agent moved to within reach of it. Row a is settled without a look at its pairs if
+    # nothing marked a since row a of the previous sweep: then a and every peer within reach
+    # of it stand where they stood when that row found no pair to push, and nothing pushes now.
+    dirty = np.full(n, -1, np.int64)
     for sweep in range(sweeps):
         pushed = False
         for a in range(n - 1):
             now = sweep * n + a
-            if sweep and _quiet_since(moved, home[a], width, now - n):
+            if sweep and dirty[a] < now - n:
                 continue
-            if not _row_may_push(x, a, home, head, nxt, width, reach2):
+            if not _row_may_push(x, a, home, head, nxt, cell, width, reach2):
                 continue
             count = _candidates_above(a, a, home, head, nxt, width, out)
             ax, ay = x[a, 0], x[a, 1]
@@ -207,7 +225,8 @@ def _sequential_grid(x, v, gap, limit, factor, side, sweeps):  # pragma: no cove
                     pushed = True
                     _relocate(x, a, cell, width, home, head, nxt, prv)
                     _relocate(x, b, cell, width, home, head, nxt, prv)
-                    moved[home[a]] = moved[home[b]] = now
+                    _mark_near(x, a, home, head, nxt, cell, width, reach2, dirty, now)
+                    _mark_near(x, b, home, head, nxt, cell, width, reach2, dirty, now)
                 k += 1
         if not pushed:
             return
