@@ -78,6 +78,7 @@ class SwarmEnv(ParallelEnv):
         every = self.possible_agents
         self._flag_dicts = {flag: dict.fromkeys(every, flag) for flag in (False, True)}
         self._info_dict = dict.fromkeys(every, self._empty_info)
+        self._fives = [5] * cfg.n_agents  # every action's length, compared in one go
 
     # ----------------------------------------------------------------- spaces
     def observation_space(self, agent: str) -> spaces.Box:
@@ -230,12 +231,13 @@ class SwarmEnv(ParallelEnv):
             missing = sorted(set(self.agents) - actions.keys(), key=self._sort_key)
             extra = sorted(map(str, actions.keys() - set(self.agents)))
             raise ValueError(f"actions keys do not match the live agents: missing {missing[:10]}, unknown {extra[:10]}")
-        try:
-            # One conversion of the whole list is several times faster than stacking rows.
-            rows = list(actions.values()) if in_order else [actions[a] for a in self.agents]
-            batch = np.array(rows, dtype=np.float64)
-        except (ValueError, TypeError):
-            batch = None
+        rows = list(actions.values()) if in_order else [actions[a] for a in self.agents]
+        batch = self._joined(rows)
+        if batch is None:
+            try:
+                batch = np.array(rows, dtype=np.float64)
+            except (ValueError, TypeError):
+                batch = None
         if batch is None or batch.shape != (len(self.agents), 5):
             for a in self.agents:
                 shape = np.shape(actions[a])
@@ -248,6 +250,22 @@ class SwarmEnv(ParallelEnv):
                     raise ValueError(f"action of {a} is not numeric ({err}): expected 5 numbers in [0, 1]") from None
             batch = np.stack([np.asarray(actions[a], dtype=np.float64) for a in self.agents])
         return batch
+
+    def _joined(self, rows: list[Any]) -> NDArray[Any] | None:
+        """The rows as one ``(N, 5)`` real array if each is 5 real numbers in one dimension, else None.
+
+        Joining the rows end to end and checking their lengths is faster than converting the
+        list of rows as a whole (which sets up a cast for each row). Anything else (scalars,
+        ragged or nested rows, strings, complex numbers) is left to the checks that name the agent.
+        """
+        try:
+            flat = np.concatenate(rows)
+            lengths = list(map(len, rows))
+        except (ValueError, TypeError):
+            return None
+        if flat.ndim != 1 or flat.dtype.kind not in "biuf" or lengths != self._fives:
+            return None
+        return flat.reshape(-1, 5)
 
     def _sort_key(self, agent: str) -> int:
         return self._index.get(agent, -1)

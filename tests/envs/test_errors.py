@@ -351,3 +351,25 @@ def test_action_dict_order_does_not_matter() -> None:
         out_a, out_b = a.step(acts), b.step(shuffled)
         for agent in a.agents:
             np.testing.assert_array_equal(out_a[0][agent], out_b[0][agent])
+
+
+def test_actions_of_mixed_types_step_like_the_stacked_array() -> None:
+    """Rows given as float32, float64, integer and bool arrays, lists and tuples are joined
+    into the same float64 actions as ``np.stack`` would give."""
+    rng = np.random.default_rng(4)
+    batch = rng.random((12, 5))
+    makers = [
+        lambda r: r.astype(np.float32),
+        lambda r: r,
+        lambda r: r.tolist(),
+        lambda r: tuple(r.tolist()),
+        lambda r: (r > 0.5).astype(np.int64),
+        lambda r: r > 0.5,
+    ]
+    rows = [makers[i % len(makers)](batch[i]) for i in range(12)]
+    want = np.stack([np.asarray(r, dtype=np.float64) for r in rows])
+    by_dict, by_array = fresh(n_agents=12), fresh(n_agents=12)
+    obs, *_ = by_dict.step(dict(zip(by_dict.agents, rows, strict=True)))
+    ref, _, _ = by_array.unwrapped.step_arrays(want)
+    np.testing.assert_array_equal(np.stack([obs[a] for a in by_dict.agents]), ref)
+    np.testing.assert_array_equal(by_dict.positions, by_array.positions)
