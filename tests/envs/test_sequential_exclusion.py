@@ -49,6 +49,15 @@ def reference_step_sequential(positions, velocities, actions, cfg: WorldConfig):
     return np.array(x), np.array(v)
 
 
+def assert_matches_double_loop(x, v, a, cfg: WorldConfig) -> np.ndarray:
+    """One step through the kernel equals the double loop to 1e-12; returns the loop's positions."""
+    got_x, got_v = core.step_dynamics(x, v, a, cfg)
+    ref_x, ref_v = reference_step_sequential(x, v, a, cfg)
+    np.testing.assert_allclose(got_x, ref_x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got_v, ref_v, rtol=0, atol=1e-12)
+    return ref_x
+
+
 @pytest.mark.parametrize(
     ("n", "side", "sweeps"),
     [(2, 12.0, 3), (5, 15.0, 3), (12, 25.0, 3), (40, 40.0, 3), (40, 30.0, 8), (300, 160.0, 3), (300, 60.0, 8)],
@@ -59,10 +68,7 @@ def test_sequential_exclusion_matches_the_double_loop(n: int, side: float, sweep
     cfg = WorldConfig(n_agents=1, arena_size=side, exclusion_sweeps=sweeps, exclusion="sequential")
     for _ in range(15 if n < 300 else 2):
         x, v, a = random_state(rng, n, side)
-        got_x, got_v = core.step_dynamics(x, v, a, cfg)
-        ref_x, ref_v = reference_step_sequential(x, v, a, cfg)
-        np.testing.assert_allclose(got_x, ref_x, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(got_v, ref_v, rtol=0, atol=1e-12)
+        assert_matches_double_loop(x, v, a, cfg)
 
 
 @settings(max_examples=30, deadline=None)
@@ -79,10 +85,7 @@ def test_sequential_exclusion_settles_quiet_rows_exactly(n: int, density: float,
     rng = np.random.default_rng(seed)
     x, v, a = random_state(rng, n, side)
     cfg = WorldConfig(n_agents=1, arena_size=side, exclusion_sweeps=sweeps, exclusion="sequential")
-    got_x, got_v = core.step_dynamics(x, v, a, cfg)
-    ref_x, ref_v = reference_step_sequential(x, v, a, cfg)
-    np.testing.assert_allclose(got_x, ref_x, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(got_v, ref_v, rtol=0, atol=1e-12)
+    assert_matches_double_loop(x, v, a, cfg)
 
 
 def test_sequential_exclusion_follows_an_agent_pushed_out_of_its_cells() -> None:
@@ -98,10 +101,7 @@ def test_sequential_exclusion_follows_an_agent_pushed_out_of_its_cells() -> None
     x[9:] = np.column_stack([4.0 + 8.0 * (rest % 19), 120.0 + 8.0 * (rest // 19)])
     v, a = np.zeros((n, 2)), np.zeros((n, 5))
     cfg = WorldConfig(n_agents=1, arena_size=side, exclusion="sequential")
-    got_x, got_v = core.step_dynamics(x, v, a, cfg)
-    ref_x, ref_v = reference_step_sequential(x, v, a, cfg)
-    np.testing.assert_allclose(got_x, ref_x, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(got_v, ref_v, rtol=0, atol=1e-12)
+    ref_x = assert_matches_double_loop(x, v, a, cfg)
     assert ref_x[0, 0] > 92.0 and ref_x[8, 0] != x[8, 0]  # the far pair was reached and pushed
 
 
@@ -118,10 +118,7 @@ def test_sequential_exclusion_takes_candidates_again_after_the_last_one() -> Non
     v, a = np.zeros((n, 2)), np.zeros((n, 5))
     for sweeps in (1, 3):
         cfg = WorldConfig(n_agents=1, arena_size=side, exclusion="sequential", exclusion_sweeps=sweeps)
-        got_x, got_v = core.step_dynamics(x, v, a, cfg)
-        ref_x, ref_v = reference_step_sequential(x, v, a, cfg)
-        np.testing.assert_allclose(got_x, ref_x, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(got_v, ref_v, rtol=0, atol=1e-12)
+        ref_x = assert_matches_double_loop(x, v, a, cfg)
     assert ref_x[4, 0] != x[4, 0]  # the pair out of the first cells was pushed
 
 
@@ -143,10 +140,7 @@ def test_sequential_exclusion_in_a_line_pack(n: int, spacing: float, start: floa
     x[:k] = np.column_stack([60.0 + start + spacing * np.arange(k), np.full(k, 80.5)])[rng.permutation(k)]
     v, a = np.zeros((n, 2)), np.zeros((n, 5))  # standing still: the exclusion alone moves them
     cfg = WorldConfig(n_agents=1, arena_size=side, exclusion="sequential", exclusion_sweeps=sweeps)
-    got_x, got_v = core.step_dynamics(x, v, a, cfg)
-    ref_x, ref_v = reference_step_sequential(x, v, a, cfg)
-    np.testing.assert_allclose(got_x, ref_x, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(got_v, ref_v, rtol=0, atol=1e-12)
+    assert_matches_double_loop(x, v, a, cfg)
 
 
 @settings(max_examples=40, deadline=None)
@@ -166,7 +160,4 @@ def test_sequential_exclusion_across_cell_borders_and_centre_lines(spread: float
     x = np.clip(lines + rng.uniform(-spread, spread, size=(n, 2)), 0.0, side)
     v, a = np.zeros((n, 2)), np.zeros((n, 5))  # standing still: the exclusion alone moves them
     cfg = WorldConfig(n_agents=1, arena_size=side, exclusion="sequential", exclusion_sweeps=sweeps)
-    got_x, got_v = core.step_dynamics(x, v, a, cfg)
-    ref_x, ref_v = reference_step_sequential(x, v, a, cfg)
-    np.testing.assert_allclose(got_x, ref_x, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(got_v, ref_v, rtol=0, atol=1e-12)
+    assert_matches_double_loop(x, v, a, cfg)
