@@ -187,7 +187,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     # torch is imported only now for a new run, so that --help and config errors are instant.
     from mappo_training.checkpoint import CheckpointError, load_checkpoint, policy_payload, save_checkpoint
-    from mappo_training.trainer import RunFolderError, train
+    from mappo_training.run_folder import RunFolderError
+    from mappo_training.trainer import train
 
     try:
         summary = train(

@@ -16,7 +16,6 @@ the loss). Outputs in ``out_dir``:
 
 from __future__ import annotations
 
-import csv
 import json
 import time
 from pathlib import Path
@@ -50,6 +49,7 @@ from mappo_training.networks import (
     make_critic,
     zero_loc_outputs,
 )
+from mappo_training.run_folder import CsvLog, require_empty, resumed_config
 
 CHECKPOINT_NAME = "checkpoint.pt"
 SNAPSHOT_DIR = "snapshots"
@@ -281,8 +281,8 @@ class Trainer:
         cfg = self.config
         start_iteration = self.iteration
         remaining = cfg.n_iterations - self.iteration
-        train_log = _CsvLog(self.out_dir / "train_log.csv", TRAIN_FIELDS, self.iteration)
-        eval_log = _CsvLog(self.out_dir / "eval_log.csv", EVAL_FIELDS, self.iteration)
+        train_log = CsvLog(self.out_dir / "train_log.csv", TRAIN_FIELDS, self.iteration)
+        eval_log = CsvLog(self.out_dir / "eval_log.csv", EVAL_FIELDS, self.iteration)
         bar = tqdm(
             total=cfg.n_iterations * cfg.frames_per_batch,
             initial=self.frames,
@@ -369,66 +369,6 @@ class Trainer:
         return summary
 
 
-class _CsvLog:
-    """Append rows to a CSV; on resume, rows past the resumed iteration are dropped."""
-
-    def __init__(self, path: Path, fields: tuple[str, ...], keep_until: int) -> None:
-        self.path, self.fields = path, fields
-        rows: list[dict[str, str]] = []
-        if keep_until > 0 and path.exists():
-            with path.open(newline="") as fh:
-                rows = [r for r in csv.DictReader(fh) if int(r["iteration"]) <= keep_until]
-        with path.open("w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=fields)
-            writer.writeheader()
-            writer.writerows(rows)
-
-    def write(self, row: dict[str, Any]) -> None:
-        with self.path.open("a", newline="") as fh:
-            csv.DictWriter(fh, fieldnames=self.fields, extrasaction="ignore").writerow(
-                {k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()}
-            )
-
-
-class RunFolderError(CheckpointError):
-    """Training would damage a run folder, or a resume would not continue the run in it."""
-
-
-def _require_empty(out_dir: Path) -> None:
-    """Refuse to start a fresh run where it would overwrite files (before anything is written)."""
-    if out_dir.exists() and not out_dir.is_dir():
-        raise RunFolderError(f"out_dir {out_dir} is a file, not a folder")
-    entries = sorted(p.name for p in out_dir.iterdir()) if out_dir.is_dir() else []
-    if entries:
-        shown = ", ".join(entries[:5]) + (", ..." if len(entries) > 5 else "")
-        raise RunFolderError(
-            f"out_dir {out_dir} is not empty ({shown}); a new run would overwrite its checkpoint and logs. "
-            "Continue the run there with resume (--resume), or train into a new or empty folder"
-        )
-
-
-def _resumed_config(saved: TrainConfig, config: TrainConfig, where: Path, done_iterations: int) -> TrainConfig:
-    """``saved`` with the new ``total_frames``; any other difference from ``config`` is refused."""
-    if saved.scenario != config.scenario:
-        raise RunFolderError(f"{where} is a {saved.scenario} run; cannot resume it as {config.scenario}")
-    asked, have = config.to_dict(), saved.to_dict()
-    differ = [k for k in have if k != "total_frames" and asked[k] != have[k]]
-    if differ:
-        changes = ", ".join(f"{k}={asked[k]!r} (the run has {have[k]!r})" for k in differ)
-        raise RunFolderError(
-            f"{where}: resume continues that run as it was configured and cannot change {changes}; "
-            "start a new run in another folder instead"
-        )
-    target = saved.replace(total_frames=config.total_frames)
-    if target.n_iterations < done_iterations:
-        raise RunFolderError(
-            f"{where} has done {done_iterations} iterations ({done_iterations * saved.frames_per_batch} frames); "
-            f"total_frames={config.total_frames} is below that and a run cannot be shortened: ask for at least "
-            f"{done_iterations * saved.frames_per_batch} frames"
-        )
-    return target
-
-
 def train(
     config: TrainConfig,
     out_dir: str | Path,
@@ -461,10 +401,10 @@ def train(
     if resume:
         payload = load_checkpoint(out / CHECKPOINT_NAME)
         saved = TrainConfig.from_dict(payload["config"])
-        trainer = Trainer(_resumed_config(saved, config, out / CHECKPOINT_NAME, payload["iteration"]), out)
+        trainer = Trainer(resumed_config(saved, config, out / CHECKPOINT_NAME, payload["iteration"]), out)
         trainer.restore(payload)
     else:
-        _require_empty(out)
+        require_empty(out)
         trainer = Trainer(config, out)
     return trainer.run(
         progress=progress,

@@ -10,7 +10,8 @@ import pytest
 from mappo_training.checkpoint import load_checkpoint
 from mappo_training.cli import main
 from mappo_training.config import TrainConfig
-from mappo_training.trainer import RunFolderError, train
+from mappo_training.run_folder import RunFolderError
+from mappo_training.trainer import train
 
 from .conftest import tiny_config
 
