@@ -164,8 +164,9 @@ def _room(x, a, home, cell, width, gap, side):  # pragma: no cover - compiled
     if gy < width - 1:
         room = min(room, (gy + 2) * cell - x[a, 1])
     # Less the query radius, and a hair for the rounding of ``x / cell`` at cell borders. Never
-    # below 0 (only an agent outside the arena, given to the kernel directly, could go there):
-    # a negative room would take the candidates again and again without a move.
+    # below 0: a negative room would take the candidates again and again without a move (an
+    # agent outside the arena, given to the kernel directly, or an arena narrower than the
+    # gap, all one cell, would give one).
     return max(room - gap - 1e-9 * (cell + side), 0.0)
 
 
@@ -244,7 +245,10 @@ def exclusion_sequential(pos, vel, gap, factor, side, sweeps):  # pragma: no cov
     Args:
         pos: ``(E, N, 2)``, updated in place.
         vel: ``(E, N, 2)``, updated in place.
+        side: The arena's side, finite and > 0 (the grid's cells are sized from it).
     """
+    if not 0.0 < side < np.inf:
+        raise ValueError("exclusion_sequential: side must be finite and > 0")
     n = pos.shape[1]
     if n < 2 or gap <= 0.0 or sweeps == 0:
         return

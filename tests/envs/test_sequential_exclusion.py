@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from spin_envs import core
+from spin_envs import core, kernels
 from spin_envs.config import WorldConfig
 
 from .test_dynamics import random_state, reference_step
@@ -161,3 +161,12 @@ def test_sequential_exclusion_across_cell_borders_and_centre_lines(spread: float
     v, a = np.zeros((n, 2)), np.zeros((n, 5))  # standing still: the exclusion alone moves them
     cfg = WorldConfig(n_agents=1, arena_size=side, exclusion="sequential", exclusion_sweeps=sweeps)
     assert_matches_double_loop(x, v, a, cfg)
+
+
+@pytest.mark.parametrize("side", [math.inf, math.nan, 0.0, -10.0])
+def test_sequential_exclusion_refuses_an_arena_without_a_finite_positive_side(side: float) -> None:
+    """The grid's cells are sized from the side: an infinite one left every cell range empty
+    (nothing pushed above 64 agents), a negative one indexed out of bounds."""
+    x = np.random.default_rng(0).uniform(0.0, 50.0, size=(1, 100, 2))
+    with pytest.raises(ValueError, match="side must be finite and > 0"):
+        kernels.exclusion_sequential(x, np.zeros_like(x), 4.0, 0.6, side, 3)
