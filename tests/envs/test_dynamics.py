@@ -2,9 +2,10 @@
 
 The references are written from the world step of docs/envs.md ("Body exclusion and its
 tolerance": velocity update and cap, move, wall clamp) and, for step 4, from the
-docstrings of ``spin_envs.kernels.exclusion_vectorized`` (``exclusion="vectorized"``, Jacobi
-sweeps) and ``spin_envs.kernels.exclusion_sequential`` (``exclusion="sequential"``, the prototype's
-pair-by-pair double loop), as one Python loop per agent and per pair.
+docstring of ``spin_envs.kernels.exclusion_vectorized`` (``exclusion="vectorized"``, Jacobi
+sweeps), as one Python loop per agent and per pair. The prototype's pair-by-pair exclusion
+(``exclusion="sequential"``) has its double-loop reference and tests in
+``test_sequential_exclusion.py``; the invariants here cover both.
 """
 
 from __future__ import annotations
