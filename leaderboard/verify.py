@@ -48,7 +48,15 @@ from leaderboard.sweeps import DEFAULTS, SweepConfig, build_plan
 from leaderboard.table_files import format_markdown_table, write_table
 from leaderboard.tables import label
 
-__all__ = ["FRESH_SEED_RANGE", "VerifyConfig", "Verdict", "compare", "draw_fresh_seeds", "run_verify"]
+__all__ = [
+    "FRESH_SEED_RANGE",
+    "VerifyConfig",
+    "Verdict",
+    "chance_of_better_flags",
+    "compare",
+    "draw_fresh_seeds",
+    "run_verify",
+]
 
 #: Fresh seeds are drawn uniformly from this half-open range (far above any seed the docs use).
 FRESH_SEED_RANGE: tuple[int, int] = (1_000_000, 2**31 - 1)
@@ -118,6 +126,25 @@ def draw_fresh_seeds(count: int, exclude: Iterable[int] = ()) -> list[int]:
             taken.add(seed)
             seeds.append(seed)
     return seeds
+
+
+def chance_of_better_flags(better: int, cells: int, confidence: float = CONFIDENCE) -> float:
+    """Probability that an honest policy is flagged ``better`` in at least ``better`` of ``cells`` cells.
+
+    An honest cell lands beyond the upper end of its two-sided interval with probability
+    ``(1 - confidence) / 2``, independently of the other cells, so the count of ``better`` flags
+    is binomial: this is ``P(X >= better)`` for ``X ~ Binomial(cells, (1 - confidence) / 2)``.
+
+    Args:
+        better: Cells flagged on the ``better`` side, ``0 <= better <= cells``.
+        cells: Cells compared; ``0`` gives NaN (nothing was tested).
+        confidence: Coverage of each cell's interval.
+    """
+    if not 0 <= better <= cells:
+        raise ValueError(f"better={better!r} is invalid: expected an integer in [0, cells={cells}]")
+    if cells == 0:
+        return float("nan")
+    return float(binom.sf(better - 1, cells, (1.0 - confidence) / 2.0))
 
 
 def _score(specs: Sequence[EpisodeSpec], workers: int) -> tuple[list[dict[str, Any]], list[str]]:
@@ -251,8 +278,7 @@ def run_verify(
     )
     rows = compare(public, fresh, cfg.confidence)
     better = sum(1 for r in rows if r["side"] == "better")
-    tail = (1.0 - cfg.confidence) / 2.0
-    p_better = float(binom.sf(better - 1, len(rows), tail)) if rows else float("nan")
+    p_better = chance_of_better_flags(better, len(rows), cfg.confidence)
     if rows:
         write_table(folder / "verify.csv", rows)
         write_table(folder / "verify.md", markdown_rows(rows))

@@ -253,7 +253,7 @@ def _run_cli(out: Path, *extra: str) -> subprocess.Popen:
 
 
 def _comparable(out: Path) -> list[dict]:
-    records = [{k: v for k, v in r.items() if k != "timing"} for r in _records(out)]
+    records = [{k: v for k, v in r.items() if k not in ("timing", "git_revision")} for r in _records(out)]
     return sorted(records, key=lambda r: (r["scenario"], r["policy"], r["seed"]))
 
 

@@ -24,8 +24,11 @@ SPECS = build_plan(
 
 
 def _comparable(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Records without their timings (the only fields that differ between two runs)."""
-    return [{k: v for k, v in r.items() if k != "timing"} for r in records]
+    """Records without their timings and the checkout's revision, the only fields that may differ.
+
+    The revision is read once per process, and a commit between the two runs changes it.
+    """
+    return [{k: v for k, v in r.items() if k not in ("timing", "git_revision")} for r in records]
 
 
 def _sweep(path: Path, specs: list[EpisodeSpec] = SPECS, **kwargs: Any) -> Any:
