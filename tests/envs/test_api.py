@@ -20,6 +20,7 @@ from spin_envs.wrappers import CoordinateDropout, GaussianObservationNoise
 OBS_DIM = {"spin/Tracking-v0": 30, "spin/Coverage-v0": 46, "spin/MultiGoal-v0": 34}
 
 
+@pytest.mark.slow
 def test_parallel_api(env_id: str, stress: dict[str, float]) -> None:
     env = spin_envs.make(env_id, **stress)
     with warnings.catch_warnings():
@@ -29,11 +30,13 @@ def test_parallel_api(env_id: str, stress: dict[str, float]) -> None:
         parallel_api_test(env, num_cycles=130)
 
 
+@pytest.mark.slow
 @pytest.mark.filterwarnings("ignore:ignoring unknown reset option")
 def test_aec_api(env_id: str, stress: dict[str, float]) -> None:
     api_test(parallel_to_aec(spin_envs.make(env_id, **stress)), num_cycles=60)
 
 
+@pytest.mark.slow
 def test_gymnasium_checker(env_id: str, stress: dict[str, float]) -> None:
     env = gymnasium.make(env_id, **stress)
     assert isinstance(env.unwrapped, CentralizedSwarmEnv)
@@ -62,6 +65,7 @@ def test_gymnasium_view_matches_parallel_env(env_id: str, stress: dict[str, floa
         assert term is False and trunc is False
 
 
+@pytest.mark.slow
 @pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested using version")
 @pytest.mark.filterwarnings("ignore:The old environment creation API has been deprecated")
 def test_torchrl_wrapper(env_id: str, stress: dict[str, float]) -> None:

@@ -28,6 +28,7 @@ def run_episode(env_id: str, stress: dict[str, float], seed: int) -> dict[str, n
     return {k: np.asarray(v) for k, v in trace.items()}
 
 
+@pytest.mark.slow
 def test_same_seed_same_episode(env_id: str, stress: dict[str, float]) -> None:
     first = run_episode(env_id, stress, seed=11)
     second = run_episode(env_id, stress, seed=11)
@@ -35,6 +36,7 @@ def test_same_seed_same_episode(env_id: str, stress: dict[str, float]) -> None:
         np.testing.assert_array_equal(first[key], second[key], err_msg=key)
 
 
+@pytest.mark.slow
 def test_different_seed_different_episode(env_id: str, stress: dict[str, float]) -> None:
     first = run_episode(env_id, stress, seed=11)
     other = run_episode(env_id, stress, seed=12)
@@ -42,6 +44,7 @@ def test_different_seed_different_episode(env_id: str, stress: dict[str, float])
     assert not np.array_equal(first["obs"][-1], other["obs"][-1])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("stress", [{"noise_sigma": 1.0}, {"dropout_rate": 0.25}], ids=["noise", "dropout"])
 def test_stress_leaves_the_true_state_alone(env_id: str, stress: dict[str, float]) -> None:
     """Wrappers draw from their own generator: the world is the unwrapped one, step for step,

@@ -210,6 +210,7 @@ def test_env_fast_path_matches_the_pure_functions() -> None:
 
 
 # ------------------------------------------------------------------ invariants
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
 @given(
     n=st.integers(2, 48),

@@ -299,6 +299,7 @@ def test_unknown_reset_option_warns() -> None:
 
 
 # ---------------------------------------------------------------------- render
+@pytest.mark.slow
 def test_render_rgb_array(env_id: str) -> None:
     env = spin_envs.make(env_id, render_mode="rgb_array")
     env.reset(seed=0)

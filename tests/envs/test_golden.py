@@ -66,6 +66,7 @@ def test_sequential_exclusion_reproduces_every_recorded_step(golden: dict[str, n
     assert worst < SEQUENTIAL_EXACT
 
 
+@pytest.mark.slow
 def test_vectorized_step_dynamics_against_the_prototype(golden: dict[str, np.ndarray]) -> None:
     cfg, no_exclusion = WorldConfig(exclusion="vectorized"), WorldConfig(exclusion_sweeps=0)
     free = overlap = 0
@@ -109,6 +110,7 @@ def fit_tracking_path(targets: np.ndarray) -> tuple[np.ndarray, float]:
     return best.x, float(np.abs(best.fun).max())
 
 
+@pytest.mark.slow
 def test_tracking_target_path_and_time_index(golden: dict[str, np.ndarray]) -> None:
     cfg = TrackingConfig()
     for name in trace_names(golden):

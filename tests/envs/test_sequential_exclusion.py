@@ -58,6 +58,7 @@ def assert_matches_double_loop(x, v, a, cfg: WorldConfig) -> np.ndarray:
     return ref_x
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("n", "side", "sweeps"),
     [(2, 12.0, 3), (5, 15.0, 3), (12, 25.0, 3), (40, 40.0, 3), (40, 30.0, 8), (300, 160.0, 3), (300, 60.0, 8)],
@@ -71,6 +72,7 @@ def test_sequential_exclusion_matches_the_double_loop(n: int, side: float, sweep
         assert_matches_double_loop(x, v, a, cfg)
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None)
 @given(
     n=st.integers(65, 140),
@@ -122,6 +124,7 @@ def test_sequential_exclusion_takes_candidates_again_after_the_last_one() -> Non
     assert ref_x[4, 0] != x[4, 0]  # the pair out of the first cells was pushed
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None)
 @given(
     n=st.integers(65, 120),
@@ -143,6 +146,7 @@ def test_sequential_exclusion_in_a_line_pack(n: int, spacing: float, start: floa
     assert_matches_double_loop(x, v, a, cfg)
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
 @given(
     spread=st.floats(0.05, 2.0),

@@ -19,6 +19,7 @@ SCENARIOS = ["spin/Tracking-v0", "spin/Coverage-v0", "spin/MultiGoal-v0"]
 STRESS = [{}, {"noise_sigma": 2.0}, {"dropout_rate": 0.3}, {"noise_sigma": 1.0, "dropout_rate": 0.2}]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id", SCENARIOS)
 @pytest.mark.parametrize("exclusion", ["sequential", "vectorized"])
 @pytest.mark.parametrize("stress", STRESS, ids=["plain", "noise", "dropout", "both"])

@@ -38,6 +38,7 @@ def test_unknown_variant_is_named() -> None:
         ablation.AblationConfig(variants=("nope",))
 
 
+@pytest.mark.slow
 def test_cli_writes_table_figure_and_manifest(tmp_path) -> None:
     out = tmp_path / "abl"
     argv = ["ablation", "--preset", "quick", "--scenarios", "coverage", "--n", "6", "--seeds", "3", "--steps", "12"]

@@ -117,6 +117,7 @@ def test_table_orders_frames_and_judges_references_by_disjoint_intervals() -> No
     assert (rows[0]["better_than"], rows[1]["worse_than"]) == ("Lloyd", "Lloyd")
 
 
+@pytest.mark.slow
 def test_cli_budget_end_to_end_and_resumes(tmp_path: Path) -> None:
     run = _snapshots(tmp_path / "run", "tracking", (960, 1920))
     out = tmp_path / "budget"
@@ -143,6 +144,7 @@ def test_cli_budget_end_to_end_and_resumes(tmp_path: Path) -> None:
     assert len((out / "results.jsonl").read_text().splitlines()) == 8
 
 
+@pytest.mark.slow
 def test_cli_budget_takes_factory_snapshots_and_names_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     out = tmp_path / "third"
     argv = ["budget", "--snapshot", f"100={FACTORY}", "--snapshot", f"200={FACTORY}", "--label", "greedy"]

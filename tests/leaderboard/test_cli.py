@@ -66,6 +66,7 @@ def test_every_flag_of_every_subcommand_has_help(capsys: pytest.CaptureFixture[s
         assert flag in text
 
 
+@pytest.mark.slow
 def test_python_dash_m_leaderboard_prints_help() -> None:
     done = subprocess.run(
         [sys.executable, "-m", "leaderboard", "stress", "--help"], capture_output=True, text=True, cwd=REPO, timeout=120
@@ -86,6 +87,7 @@ def test_unknown_names_list_the_valid_ones(
     assert value in err and valid in err
 
 
+@pytest.mark.slow
 def test_run_prints_table_1_next_to_the_paper(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # No subcommand means "run"; the paper's rows need the paper's horizon, so T stays 120 here.
     code = main(
@@ -122,6 +124,7 @@ def test_run_prints_table_1_next_to_the_paper(tmp_path: Path, capsys: pytest.Cap
     } <= set(records[0])
 
 
+@pytest.mark.slow
 def test_a_third_party_module_in_the_current_directory(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -147,6 +150,7 @@ def test_a_third_party_module_in_the_current_directory(
     assert sorted(r["policy"] for r in _records(tmp_path / "out")) == ["apf", "my_swarm_policy:make_policy"]
 
 
+@pytest.mark.slow
 def test_a_misbehaving_third_party_policy_fails_its_cells_and_the_rest_complete(tmp_path: Path) -> None:
     done = subprocess.run(
         [
@@ -186,6 +190,7 @@ def test_a_misbehaving_third_party_policy_fails_its_cells_and_the_rest_complete(
     assert len((tmp_path / "errors.jsonl").read_text().splitlines()) == 4
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("study", "flags", "pngs"),
     [
@@ -257,6 +262,7 @@ def _comparable(out: Path) -> list[dict]:
     return sorted(records, key=lambda r: (r["scenario"], r["policy"], r["seed"]))
 
 
+@pytest.mark.slow
 def test_a_killed_run_resumes_to_the_uninterrupted_results(tmp_path: Path) -> None:
     whole = _run_cli(tmp_path / "whole")
     killed = _run_cli(tmp_path / "killed")

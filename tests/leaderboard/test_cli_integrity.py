@@ -58,6 +58,7 @@ def here(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 # ----------------------------------------------------------------------------- 9. honest output
 
 
+@pytest.mark.slow
 def test_when_every_cell_fails_nothing_is_claimed_and_stale_tables_go(
     here: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -74,6 +75,7 @@ def test_when_every_cell_fails_nothing_is_claimed_and_stale_tables_go(
     assert len(errors) == 2 and all("broken on purpose" in e["error"] and e["time"] for e in errors)
 
 
+@pytest.mark.slow
 def test_a_run_says_exactly_what_it_wrote(here: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = here / "out"
     assert main(["run", "--policies", "apf", "--policy", "broken_policy:make", "--out", str(out), *QUICK]) == (
@@ -119,6 +121,7 @@ def test_the_current_directory_is_on_sys_path_only_for_a_third_party_policy(
     assert sys.path[0] == cwd
 
 
+@pytest.mark.slow
 def test_a_torch_py_in_the_current_directory_never_runs(tmp_path: Path) -> None:
     (tmp_path / "torch.py").write_text("import pathlib\npathlib.Path('hijacked').touch()\nraise ImportError('fake')\n")
     run = subprocess.run(
@@ -167,6 +170,7 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+@pytest.mark.slow
 def test_workers_and_policy_processes_end_when_the_main_process_is_killed(tmp_path: Path) -> None:
     (tmp_path / "sleepy_policy.py").write_text(SLEEPY)
     main_process = subprocess.Popen(

@@ -33,6 +33,7 @@ HOLD = np.array([1.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
 # --- stats: the bootstrap is stratified -------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_anti_correlated_tasks_keep_the_width_of_a_stratified_bootstrap() -> None:
     # Task 1 mirrors task 0 run by run: a bootstrap that drew the same run indices for both
     # tasks would always pool a set symmetric about 50, so its interval would collapse to a

@@ -70,6 +70,7 @@ def errors_of(result: Any) -> dict[str, str]:
 # ----------------------------------------------------------------------------- 2. observation-only
 
 
+@pytest.mark.slow
 def test_a_factory_that_reads_the_true_state_fails_with_a_clear_error(tmp_path: Path, modules: Path) -> None:
     peek = write_module(
         modules,
@@ -97,6 +98,7 @@ def test_a_factory_that_reads_the_true_state_fails_with_a_clear_error(tmp_path: 
     assert "observation-only view" in errors[f"{peek}:make_later"] and "env.targets" in errors[f"{peek}:make_later"]
 
 
+@pytest.mark.slow
 def test_the_policy_process_never_holds_the_env(tmp_path: Path, modules: Path) -> None:
     # A cleverer peek: search the interpreter's heap for an env whose first agent stands where the
     # observation says. The evaluator keeps the env in its own process, so none is found.
@@ -152,6 +154,7 @@ def test_the_view_offers_the_description_and_refuses_the_state() -> None:
 # ----------------------------------------------------------------------------- 3. time limits
 
 
+@pytest.mark.slow
 def test_hangs_in_act_and_at_import_fail_only_their_own_cells(tmp_path: Path, modules: Path) -> None:
     sleepy = write_module(
         modules,
@@ -180,6 +183,7 @@ def test_hangs_in_act_and_at_import_fail_only_their_own_cells(tmp_path: Path, mo
 # ----------------------------------------------------------------------------- 4. exits
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("workers", [1, 2])
 def test_exits_and_interrupts_fail_only_their_own_cells(tmp_path: Path, modules: Path, workers: int) -> None:
     write_module(
@@ -221,6 +225,7 @@ def test_exits_and_interrupts_fail_only_their_own_cells(tmp_path: Path, modules:
     assert sum(m.startswith("error: policy") for m in messages) == 4
 
 
+@pytest.mark.slow
 def test_a_policy_that_crashes_its_process_leaves_the_next_episode_a_fresh_one(tmp_path: Path, modules: Path) -> None:
     flaky = write_module(
         modules,

@@ -57,6 +57,7 @@ def sweep(store: ResultStore, specs: list[EpisodeSpec], messages: list[str] | No
 # ----------------------------------------------------------------------------- 5. fingerprints
 
 
+@pytest.mark.slow
 def test_an_edited_policy_module_or_helper_is_run_again(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.syspath_prepend(str(tmp_path))
     (tmp_path / "gains.py").write_text("GAIN = 0.1\n")
@@ -77,6 +78,7 @@ def test_an_edited_policy_module_or_helper_is_run_again(tmp_path: Path, monkeypa
     assert sweep(store, [spec]).reused == 1  # and the new record is reused in turn
 
 
+@pytest.mark.slow
 def test_a_retrained_checkpoint_is_run_again_and_an_old_version_is_not_reused(tmp_path: Path) -> None:
     folder = tmp_path / "ckpt"
     folder.mkdir()
@@ -186,6 +188,7 @@ def _task(kind: str) -> tuple[str, Any]:
     return "ok", os.getpid()
 
 
+@pytest.mark.slow
 def test_the_worker_pool_replaces_dead_and_hung_workers() -> None:
     kinds = ["exit", "ok", "hang", "system_exit", "ok", "exit", "ok", "ok"]
     results: dict[int, tuple[str, Any]] = {}

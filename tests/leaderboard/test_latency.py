@@ -36,6 +36,7 @@ def test_state_bytes_counts_each_reachable_array_once() -> None:
     assert latency.state_bytes(object()) == 0
 
 
+@pytest.mark.slow
 def test_a_cell_keeps_only_the_steps_after_warm_up_and_traces_the_controller() -> None:
     cfg = latency.LatencyConfig(trials=2, steps=7, warmup=3)
     row, trials = latency.measure(latency.Cell("tracking", "apf", 10, 7), cfg)
@@ -49,6 +50,7 @@ def test_a_cell_keeps_only_the_steps_after_warm_up_and_traces_the_controller() -
     assert row["state_bytes"] >= 0 and row["label"] == "APF"
 
 
+@pytest.mark.slow
 def test_the_cli_writes_the_csv_with_the_named_columns_and_runs_mappo_at_other_sizes(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -77,6 +79,7 @@ def test_the_cli_writes_the_csv_with_the_named_columns_and_runs_mappo_at_other_s
         assert "mappo" in {r["method"] for r in csv.DictReader(handle)}
 
 
+@pytest.mark.slow
 def test_a_swarm_beyond_the_default_arena_runs_in_a_larger_one(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -103,6 +106,7 @@ def test_bad_protocols_name_the_parameter(overrides: dict[str, Any], message: st
         latency.LatencyConfig(**overrides)
 
 
+@pytest.mark.slow
 def test_a_policy_that_breaks_fails_its_cell_and_exits_1(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:

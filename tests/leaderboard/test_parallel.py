@@ -35,6 +35,7 @@ def _sweep(path: Path, specs: list[EpisodeSpec] = SPECS, **kwargs: Any) -> Any:
     return run_sweep(specs, ResultStore(path / "results.jsonl"), progress=False, report=lambda _: None, **kwargs)
 
 
+@pytest.mark.slow
 def test_workers_1_and_2_give_identical_records(tmp_path: Path) -> None:
     one = _sweep(tmp_path / "one", workers=1)
     two = _sweep(tmp_path / "two", workers=2)
@@ -47,6 +48,7 @@ def test_workers_1_and_2_give_identical_records(tmp_path: Path) -> None:
     ]
 
 
+@pytest.mark.slow
 def test_rerun_skips_finished_episodes_and_reruns_a_corrupt_line(tmp_path: Path) -> None:
     first = _sweep(tmp_path, SPECS[:3])
     path = tmp_path / "results.jsonl"
@@ -63,6 +65,7 @@ def test_rerun_skips_finished_episodes_and_reruns_a_corrupt_line(tmp_path: Path)
     assert '"policy": "ap\n' in path.read_text()  # reported, and left in place rather than silently dropped
 
 
+@pytest.mark.slow
 def test_a_broken_third_party_policy_fails_only_its_own_cells(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.syspath_prepend(str(REPO))
     specs = [
@@ -120,6 +123,7 @@ class _FakeRay(types.ModuleType):
         return fn(*args)
 
 
+@pytest.mark.slow
 def test_ray_backend_with_a_fake_ray_module(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     fake = _FakeRay()
     monkeypatch.setitem(sys.modules, "ray", fake)
@@ -134,6 +138,8 @@ def test_ray_backend_without_ray_names_the_extra(tmp_path: Path, monkeypatch: py
         _sweep(tmp_path, SPECS[:1], backend="ray")
 
 
+@pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # one Ray runtime at a time, on one worker
 def test_ray_backend_on_a_local_one_cpu_cluster(tmp_path: Path) -> None:
     specs = SPECS[:4]
     via_ray = _sweep(tmp_path / "ray", specs, backend="ray", workers=1)

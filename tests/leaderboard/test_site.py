@@ -85,6 +85,7 @@ def _header_index(tab: Page, table: str, text: str) -> int:
     return headers.index(text)
 
 
+@pytest.mark.slow
 def test_the_page_loads_from_disk_without_errors_or_network(page: tuple[Page, list[str], list[str]]) -> None:
     tab, errors, requests = page
     assert errors == []

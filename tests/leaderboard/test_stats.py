@@ -48,6 +48,7 @@ def test_iqm_of_five_seeds_is_the_mean_of_the_middle_three() -> None:
     assert stats.iqm([100.0, 1.0, 2.0, 3.0, -50.0]) == pytest.approx(2.0)
 
 
+@pytest.mark.slow
 def test_iqm_interval_agrees_with_rliables_stratified_bootstrap() -> None:
     scores = np.random.default_rng(3).normal(10.0, 2.0, size=(12, 3))
     point, ci = _quiet(lambda: rly.get_interval_estimates({"m": scores}, _iqm_of, reps=2000, random_state=_rs()))
@@ -89,6 +90,7 @@ def test_probability_of_improvement_matches_rliable(higher_is_better: bool) -> N
     assert same.point == pytest.approx(0.5)
 
 
+@pytest.mark.slow
 def test_probability_of_improvement_interval_agrees_with_rliable() -> None:
     rng = np.random.default_rng(8)
     x, y = rng.normal(0.3, 1.0, size=(10, 2)), rng.normal(0.0, 1.0, size=(10, 2))

@@ -162,6 +162,7 @@ def test_probes_skip_what_cannot_run_with_the_reason(tmp_path: Path, importable_
     assert (tmp_path / "probes.jsonl").read_text().count("\n") == lines
 
 
+@pytest.mark.slow
 def test_the_preset_runs_end_to_end_with_a_skipped_cell(
     tmp_path: Path, importable_helpers: None, capsys: pytest.CaptureFixture
 ) -> None:
@@ -185,6 +186,7 @@ def test_the_preset_runs_end_to_end_with_a_skipped_cell(
     assert {(r["n_agents"], r["arena_size"]) for r in records} == {(10, 100.0), (40, 200.0)}
 
 
+@pytest.mark.slow
 def test_a_cell_over_its_cpu_budget_is_skipped_with_the_reason(tmp_path: Path) -> None:
     argv = ["scaling", "--preset", "swarm", "--n", "10", "--scenarios", "tracking", "--seeds", "2", "--steps", "3"]
     argv += ["--policies", "apf", "--cell-limit", "1e-9", "--out", str(tmp_path), "--no-progress"]

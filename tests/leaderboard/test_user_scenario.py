@@ -28,6 +28,7 @@ def in_user_dir(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.syspath_prepend(str(USER_DIR))
 
 
+@pytest.mark.slow
 @pytest.mark.usefixtures("in_user_dir")
 def test_spin_leaderboard_runs_a_scenario_from_a_file_of_its_own(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]

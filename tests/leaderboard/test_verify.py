@@ -32,6 +32,7 @@ def test_fresh_seeds_come_from_the_os_and_avoid_the_public_ones() -> None:
     assert verify.draw_fresh_seeds(3, exclude=[low + i for i in range(10)])  # exclusions are skipped, not fatal
 
 
+@pytest.mark.slow
 def test_the_fresh_seeds_reach_the_disk_only_after_every_episode_is_scored(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -61,6 +62,7 @@ def test_the_fresh_seeds_reach_the_disk_only_after_every_episode_is_scored(
     assert row["fresh_iqm_ci_low"] <= row["fresh_iqm"] <= row["fresh_iqm_ci_high"]
 
 
+@pytest.mark.slow
 def test_a_policy_tuned_to_the_public_seeds_is_flagged(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -105,6 +107,7 @@ def test_compare_flags_in_the_direction_of_the_metric(scenario: str, public: lis
     assert row["expected_low"] <= row["fresh_iqm_ci_low"] and row["fresh_iqm_ci_high"] <= row["expected_high"]
 
 
+@pytest.mark.slow
 def test_public_results_are_read_from_a_results_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     quick = ["--scenarios", "tracking", "--steps", "8", "--no-progress"]
     assert (

@@ -180,6 +180,7 @@ def test_apf_repulsion_matches_double_loop(n: int) -> None:
     np.testing.assert_allclose(apf_repulsion(x, 15.0), expected, rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [9, 140])
 def test_cbba_repulsion_matches_double_loop(n: int) -> None:
     x = np.random.default_rng(n).uniform(0, 100, size=(n, 2))
@@ -266,6 +267,7 @@ def test_anchor_ranking_and_ties() -> None:
     np.testing.assert_array_equal(goals, anchors[[3, 0, 2, 1, 3, 0]])
 
 
+@pytest.mark.slow
 def test_ring_slots_multigoal_matches_loop() -> None:
     rng = np.random.default_rng(1)
     x = rng.uniform(0, 100, size=(13, 2))

@@ -72,6 +72,7 @@ def test_trained_mapper_beats_paper():
     assert trained > 0.95 > paper + 0.2
 
 
+@pytest.mark.slow
 def test_paper_recipe_is_reproducible_by_seed(tmp_path):
     first, second = tmp_path / "a.npz", tmp_path / "b.npz"
     assert train_mapper.main(["--recipe", "paper", "--seed", "3", "--out", str(first), "--eval-samples", "1000"]) == 0

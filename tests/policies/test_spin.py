@@ -92,6 +92,7 @@ def test_interference_rollout_differs_from_product(scenario: str) -> None:
     assert np.abs(finals["product"] - finals["interference"]).max() > 1e-3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "scenario,n,coupling", list(itertools.product(SCENARIOS, [1, 10, 100], ["product", "interference"]))
 )
@@ -139,6 +140,7 @@ def test_repulsion_matches_plain_loop_and_cutoff() -> None:
     np.testing.assert_allclose(repulsion(x, 15.0, "pairs", cutoff=1e6), ref, atol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("arena", [300.0, 1000.0])
 def test_repulsion_mesh_and_pairs_close_to_exact(arena: float) -> None:
     rng = np.random.default_rng(2)

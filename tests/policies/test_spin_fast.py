@@ -58,6 +58,7 @@ def test_contraction_is_validated() -> None:
         SpinConfig(contraction="dense")  # type: ignore[arg-type]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario", list(CONFIGS))
 @pytest.mark.parametrize("trial", range(3))
 def test_auto_equals_full_on_the_recorded_states(scenario: str, trial: int) -> None:

@@ -9,6 +9,7 @@ the clipping bounds.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -97,6 +98,7 @@ def test_coverage_modulation(seed: int, n: int) -> None:
     np.testing.assert_allclose(spin_kernels.coverage_modulation(nu, s), ref_coverage_modulation(nu, s), atol=EXACT)
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None)
 @given(**CASES)
 def test_coverage_post_modulation(seed: int, n: int) -> None:
@@ -142,6 +144,7 @@ def test_mapper_forward(seed: int, n: int, name: str) -> None:
     np.testing.assert_array_equal(mapper(s[0]), mapper(s)[0])
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None)
 @given(**CASES, m=st.integers(1, 6), lattice=st.booleans(), per_agent=st.booleans())
 def test_multigoal_ring_slots(seed: int, n: int, m: int, lattice: bool, per_agent: bool) -> None:

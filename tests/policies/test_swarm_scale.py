@@ -43,6 +43,7 @@ def paper_arena(n: int) -> float:
     return 100.0 * math.sqrt(max(n, 10) / 10)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["cbba", "cbba_local"])
 @pytest.mark.parametrize("scenario", SCENARIOS)
 @pytest.mark.parametrize("n", [7, 60])
@@ -115,6 +116,7 @@ def test_compiled_repulsion_matches_the_dense_sum(n: int) -> None:
     np.testing.assert_allclose(cbba_repulsion(x), dense, rtol=0, atol=1e-12 * scale)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("layout", ["uniform", "clustered", "outside", "one", "coincident"])
 def test_lattice_owners_equal_the_kd_tree(layout: str) -> None:
     rng = np.random.default_rng(7)

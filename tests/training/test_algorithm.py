@@ -230,6 +230,7 @@ def pinned_run(tmp_path_factory) -> Trainer:
     return trainer
 
 
+@pytest.mark.slow
 def test_tiny_seeded_run_reproduces_the_pinned_weights(pinned_run: Trainer) -> None:
     assert pinned_run.iteration == 3
     got = weight_fingerprint({"actor": pinned_run.actor_net, "critic": pinned_run.critic.module})

@@ -16,6 +16,7 @@ def good(trained_run):
     return load_checkpoint(trained_run[0] / "checkpoint.pt")
 
 
+@pytest.mark.slow
 def test_round_trip(good, tmp_path):
     path = save_checkpoint(good, tmp_path / "c.pt")
     again = load_checkpoint(path)

@@ -62,6 +62,8 @@ def local_ray():
     ray.shutdown()
 
 
+@pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # one Ray runtime at a time, on one worker
 def test_ray_workers_collect_what_the_local_env_would(local_ray, tmp_path: Path) -> None:
     cfg = tiny_config(n_envs=4, max_cycles=20, minibatch_frames=20)
     env = BatchedSwarmEnv(cfg.scenario, n_envs=4, seed=cfg.train_seed_base, max_cycles=20, agent_credit=True)
@@ -80,6 +82,8 @@ def test_ray_workers_collect_what_the_local_env_would(local_ray, tmp_path: Path)
     assert bool((batch.get(("next", "done"))[:, -1]).all())
 
 
+@pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # one Ray runtime at a time, on one worker
 def test_a_run_on_ray_workers_trains_and_resumes_locally(local_ray, tmp_path: Path) -> None:
     cfg = tiny_config(iterations=2, n_envs=4, max_cycles=20, minibatch_frames=20)
     out = tmp_path / "run"

@@ -72,6 +72,7 @@ def test_actor_with_features_takes_raw_observations() -> None:
         TrainConfig(actor_features="voronoi")
 
 
+@pytest.mark.slow
 def test_feature_run_trains_and_loads_as_a_policy(tmp_path) -> None:
     cfg = tiny_config("coverage", iterations=1, actor_features="centroid", zero_init_mean=True)
     summary = train(cfg, tmp_path, progress=False)

@@ -22,6 +22,7 @@ def test_benchmarl_task_without_benchmarl_names_the_extra(monkeypatch):
         importlib.import_module("mappo_training.benchmarl_task")
 
 
+@pytest.mark.slow
 def test_render_takes_the_mode_that_rllib_passes():
     from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 
@@ -39,6 +40,7 @@ def test_render_takes_the_mode_that_rllib_passes():
         plain.render("ansi")
 
 
+@pytest.mark.slow
 def test_rllib_ppo_with_one_shared_policy():
     import ray
     from ray.rllib.algorithms.ppo import PPOConfig

@@ -76,6 +76,7 @@ def test_a_new_run_never_overwrites_a_folder_with_other_files(tmp_path: Path) ->
     assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]
 
 
+@pytest.mark.slow
 def test_resume_keeps_the_runs_own_settings_and_says_when_nothing_is_left(
     run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -29,6 +29,7 @@ def test_snapshots_must_be_a_count():
         TrainConfig(snapshots=-1)
 
 
+@pytest.mark.slow
 def test_run_writes_policy_snapshots_with_their_frames(tmp_path):
     cfg = tiny_config(iterations=4, snapshots=2, checkpoint_every=4)
     train(cfg, tmp_path, progress=False)
@@ -47,6 +48,7 @@ def test_run_writes_policy_snapshots_with_their_frames(tmp_path):
     assert policy.trained_frames == 2 * per
 
 
+@pytest.mark.slow
 def test_cli_snapshots_flag(tmp_path, capsys):
     out = tmp_path / "run"
     code = main(

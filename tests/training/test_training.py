@@ -22,6 +22,7 @@ def _rows(path):
         return list(csv.DictReader(fh))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario,credit", [("coverage", True), ("multi_goal", True), ("coverage", False)])
 def test_short_run_has_finite_losses(scenario, credit, tmp_path):
     cfg = tiny_config(scenario, iterations=2, n_envs=8, minibatch_frames=480, agent_credit=credit)  # 1920 frames
@@ -50,6 +51,7 @@ def _adam_steps(payload):
     return {int(s["step"]) for s in payload["optimizer"]["state"].values()}
 
 
+@pytest.mark.slow
 def test_resume_continues_from_saved_iteration_and_optimiser(tmp_path):
     cfg = tiny_config("tracking", iterations=4, checkpoint_every=2)
     interrupted = train(cfg, tmp_path / "a", progress=False, stop_after_iterations=3)
@@ -78,6 +80,7 @@ def test_resume_refuses_other_scenario_and_missing_checkpoint(trained_run, tmp_p
         train(tiny_config("tracking"), tmp_path, resume=True, progress=False)
 
 
+@pytest.mark.slow
 def test_cli_runs_and_exports(tmp_path, capsys):
     from mappo_training.cli import main
 
@@ -130,6 +133,7 @@ def test_lloyd_cost_matches_a_naive_loop():
     assert lloyd_cost(pos, 100.0) == pytest.approx(naive, rel=1e-12)
 
 
+@pytest.mark.slow
 def test_team_reward_run_with_one_team_value(tmp_path):
     cfg = tiny_config("tracking", iterations=1, agent_credit=False)
     summary = train(cfg, tmp_path, progress=False)
