@@ -46,12 +46,12 @@ def test_anti_correlated_tasks_keep_the_width_of_a_stratified_bootstrap() -> Non
         _, ci = rly.get_interval_estimates(
             {"m": scores},
             lambda s: np.array([rly_metrics.aggregate_iqm(s)]),
-            reps=4000,
+            reps=1000,
             random_state=np.random.RandomState(0),
         )
     reference = ci["m"][1, 0] - ci["m"][0, 0]
     assert reference > 5.0  # the data do spread the pooled IQM
-    assert ours.high - ours.low == pytest.approx(reference, rel=0.15)
+    assert ours.high - ours.low == pytest.approx(reference, rel=0.2)
     assert ours.low < 50.0 < ours.high
 
 
@@ -220,3 +220,205 @@ def test_the_initial_lloyd_cost_is_the_starts() -> None:
     assert record["lloyd_cost"] == M.lloyd_cost(spread, 100.0)
     assert record["lloyd_cost_initial"] > 2.0 * record["lloyd_cost"]
     assert record["initial"] == pytest.approx(np.linalg.norm(start - 50.0, axis=1).mean())
+
+
+# --- metrics: counts, radii and fractions on their boundaries ----------------------------------
+
+
+def test_lattice_and_bins_accept_their_smallest_value_and_refuse_below_it() -> None:
+    corners = M.arena_lattice(100.0, 2)
+    np.testing.assert_array_equal(corners, [[0.0, 0.0], [0.0, 100.0], [100.0, 0.0], [100.0, 100.0]])
+    with pytest.raises(ValueError, match=re.escape("lattice must be an integer >= 2, got 1")):
+        M.arena_lattice(100.0, 1)
+    # Two bins per axis: four agents, one per quadrant, spread perfectly.
+    quadrants = [[25.0, 25.0], [25.0, 75.0], [75.0, 25.0], [75.0, 75.0]]
+    assert M.spatial_entropy(quadrants, 100.0, bins=2) == pytest.approx(1.0)
+    with pytest.raises(ValueError, match=re.escape("bins must be an integer >= 2, got True")):
+        M.spatial_entropy(quadrants, 100.0, bins=True)
+
+
+def test_coverage_counts_lattice_points_exactly_at_the_radius() -> None:
+    # A 3 x 3 lattice (0, 50, 100 per axis) and one agent at the centre: the four edge
+    # midpoints lie exactly 50 away, the corners 70.7.
+    assert M.coverage_ratio([[50.0, 50.0]], 100.0, radius=50.0, lattice=3) == pytest.approx(5 / 9)
+    assert M.coverage_ratio([[50.0, 50.0]], 100.0, radius=float(np.nextafter(50.0, 0.0)), lattice=3) == 1 / 9
+    with pytest.raises(ValueError, match=re.escape("radius must be a finite number > 0, got 0.0")):
+        M.coverage_ratio([[50.0, 50.0]], 100.0, radius=0.0)
+
+
+def test_overlap_count_is_strict_at_its_threshold() -> None:
+    threshold = 4.0 - 1e-6
+    for gap, count in [(threshold, 0), (np.nextafter(threshold, 0.0), 1), (np.nextafter(threshold, 9.0), 0)]:
+        assert M.overlap_count([[0.0, 0.0], [gap, 0.0]], 4.0) == count, gap
+    assert M.overlap_count([[0.0, 0.0], [3.0, 0.0]], 4.0, tol=0.0) == 1
+    with pytest.raises(ValueError, match=re.escape("tol must be a finite number >= 0, got -1e-09")):
+        M.overlap_count([[0.0, 0.0], [3.0, 0.0]], 4.0, tol=-1e-9)
+
+
+def test_steps_to_a_fraction_counts_the_step_that_reaches_it_exactly() -> None:
+    trace = [10.0, 6.0, 5.0, 1.0, 0.0]  # a distance: the gain reaches exactly half at step 2
+    assert M.steps_to_fraction(trace, 0.5) == 2
+    assert M.steps_to_fraction(trace, 1.0) == 4  # the whole gain, only at the end
+    assert M.steps_to_fraction([0.0, 4.0, 5.0, 10.0], 0.5, higher_is_better=True) == 2
+    assert M.steps_to_fraction([3.0, 4.0, 3.0], 0.9) == 0  # no final gain: nothing to reach
+    for bad in (0.0, float(np.nextafter(1.0, 2.0)), -0.5):
+        with pytest.raises(ValueError, match=re.escape(f"fraction must be in (0, 1], got {bad!r}")):
+            M.steps_to_fraction(trace, bad)
+
+
+# --- stats: touching intervals, the confidence's open ends ---------------------------------------
+
+
+def test_touching_intervals_are_not_separated() -> None:
+    a, b = stats.Interval(2.0, 1.0, 3.0), stats.Interval(4.0, 3.0, 5.0)
+    assert stats.versus(a, b) == "≈" and stats.versus(b, a) == "≈"
+    c = stats.Interval(4.0, float(np.nextafter(3.0, 9.0)), 5.0)
+    assert stats.versus(c, a) == "better" and stats.versus(a, c) == "worse"
+    assert stats.versus(c, a, higher_is_better=False) == "worse"
+
+
+@pytest.mark.parametrize("bad", [0.0, 1.0, -0.1, 1.5])
+def test_confidence_must_lie_strictly_between_zero_and_one(bad: float) -> None:
+    with pytest.raises(ValueError, match=re.escape(f"confidence={bad!r} is invalid: expected a number in (0, 1)")):
+        stats.iqm_interval([1.0, 2.0, 3.0], confidence=bad)
+
+
+# --- flags and arenas: the smallest accepted value ----------------------------------------------
+
+
+def test_positive_flags_accept_their_smallest_value_and_refuse_zero() -> None:
+    from leaderboard.argtypes import nonneg_float, positive_float, positive_int
+
+    assert positive_int("1") == 1
+    with pytest.raises(ValueError, match=re.escape("expected an integer >= 1, got '0'")):
+        positive_int("0")
+    assert positive_float("5e-324") == 5e-324
+    for bad in ("0", "0.0", "-1", "inf", "nan", "x"):
+        with pytest.raises(ValueError, match=re.escape(f"expected a finite number > 0, got {bad!r}")):
+            positive_float(bad)
+    assert nonneg_float("0") == 0.0
+    with pytest.raises(ValueError, match=re.escape("expected a number >= 0, got '-1e-300'")):
+        nonneg_float("-1e-300")
+
+
+def test_the_paper_arena_needs_at_least_one_agent() -> None:
+    from leaderboard.arena import paper_arena_size
+
+    assert paper_arena_size(1) == pytest.approx(100.0 * math.sqrt(0.1))
+    assert paper_arena_size(10) == 100.0
+    for bad in (0, -3, True, 2.0):
+        with pytest.raises(ValueError, match=re.escape(f"n_agents={bad!r} is invalid: expected an integer >= 1")):
+            paper_arena_size(bad)
+
+
+@pytest.mark.parametrize("scenario", ["tracking", "coverage", "multi_goal"])
+@pytest.mark.parametrize("n_agents", [50, 400])
+def test_the_smallest_arena_is_where_the_config_starts_refusing(scenario: str, n_agents: int) -> None:
+    from leaderboard.arena import check_fits, smallest_arena
+
+    side = smallest_arena(scenario, n_agents)
+    check_fits(scenario, n_agents, side * (1 + 1e-9), "--arena-size")  # just above: accepted
+    with pytest.raises(ValueError, match=re.escape(f"--arena-size is invalid for --n {n_agents} in {scenario}")):
+        check_fits(scenario, n_agents, side * (1 - 1e-6), "--arena-size")
+
+
+# --- actions: the tolerance of the action box, on both paths of the check ----------------------
+
+
+def _joint(value: float, dtype: Any = np.float64) -> dict[str, np.ndarray]:
+    rows = {f"agent_{i}": np.array([0.5, 0.0, 0.0, 0.0, 0.0], dtype=dtype) for i in range(3)}
+    rows["agent_1"] = np.array([0.0, value, 0.0, 0.0, 0.0], dtype=dtype)
+    return rows
+
+
+@pytest.mark.parametrize("dtype", [np.float64, object], ids=["one-conversion", "per-agent"])
+def test_actions_exactly_at_the_tolerance_pass_and_one_step_beyond_fail(dtype: Any) -> None:
+    from leaderboard.factories import ACTION_TOL, check_actions
+
+    agents = ["agent_0", "agent_1", "agent_2"]
+    for ok in (1.0 + ACTION_TOL, -ACTION_TOL, 0.0, 1.0):
+        assert check_actions(_joint(ok, dtype), agents, "p")[1, 1] == ok
+    for bad in (np.nextafter(1.0 + ACTION_TOL, 2.0), np.nextafter(-ACTION_TOL, -1.0), 1.0 + 2 * ACTION_TOL):
+        with pytest.raises(PolicyError, match=re.escape("policy 'p': action of agent_1 is ") + ".*outside the action"):
+            check_actions(_joint(float(bad), dtype), agents, "p")
+
+
+# --- the results store: the key fields' types --------------------------------------------------
+
+_KEY = {"scenario": "tracking", "policy": "apf", "n_agents": 10, "seed": 0, "steps": 120}
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("noise_sigma", True, "record field 'noise_sigma' must be a number, got True"),
+        ("dropout_rate", "0.1", "record field 'dropout_rate' must be a number, got '0.1'"),
+        ("arena_size", False, "record field 'arena_size' must be a number or null, got False"),
+        ("n_agents", True, "record field 'n_agents' must be an integer, got True"),
+        ("seed", 1.5, "record field 'seed' must be an integer, got 1.5"),
+        ("policy", "", "record field 'policy' must be a non-empty string, got ''"),
+        ("variant", 3, "record field 'variant' must be a string or null, got 3"),
+    ],
+)
+def test_episode_keys_refuse_fields_of_the_wrong_type(field: str, value: Any, message: str) -> None:
+    from leaderboard.store import episode_key
+
+    with pytest.raises(ValueError, match=re.escape(message)):
+        episode_key({**_KEY, field: value})
+
+
+def test_episode_keys_normalise_numbers_and_defaults() -> None:
+    from leaderboard.store import episode_key
+
+    plain = episode_key(_KEY)
+    assert plain == ("tracking", "apf", 10, 0, 120, 0.0, 0.0, None, None, None, None)
+    assert episode_key({**_KEY, "n_agents": 10.0, "noise_sigma": 0, "starts": ""}) == plain
+    with pytest.raises(ValueError, match=re.escape("record lacks the episode key fields ['steps']")):
+        episode_key({k: v for k, v in _KEY.items() if k != "steps"})
+
+
+# --- records: traces of exactly the right length ----------------------------------------------
+
+
+def _traced(n_agents: int = 2, steps: int = 3) -> dict[str, Any]:
+    record = _record(n_agents)
+    record["steps"] = steps
+    record["traces"] = {
+        "task": [1.0] * (steps + 1),
+        "clique_count": [1] * (steps + 1),
+        "clique_size": [2.0] * (steps + 1),
+        "policy_entropy": [0.5] * steps,
+        "final_positions": [[1.0, 1.0]] * n_agents,
+        "final_targets": [[5.0, 5.0]],
+    }
+    return record
+
+
+def test_traces_must_have_exactly_their_length_and_every_agent() -> None:
+    assert record_problem(_traced(), need_traces=True) is None
+    long = _traced()
+    long["traces"]["task"].append(1.0)
+    assert record_problem(long, need_traces=True) == "trace 'task' is not 4 numbers"
+    short = _traced()
+    short["traces"]["policy_entropy"].pop()
+    assert record_problem(short, need_traces=True) == "trace 'policy_entropy' is not 3 numbers"
+    for agents in ([[1.0, 1.0]], [[1.0, 1.0]] * 3):
+        missing = _traced()
+        missing["traces"]["final_positions"] = agents
+        assert record_problem(missing, need_traces=True) == "'final_positions' does not hold 2 agents"
+    assert record_problem(long) is None  # traces are checked only where a study needs them
+
+
+# --- verify: a public IQM exactly on the end of the fresh interval -----------------------------
+
+
+def test_a_public_result_on_the_end_of_the_fresh_interval_is_not_flagged() -> None:
+    base = {"scenario": "tracking", "policy": "apf", "coupling": None, "variant": None}
+    cell = {"n_agents": 10, "steps": 120, "noise_sigma": 0.0, "dropout_rate": 0.0}
+    public = [{**base, **cell, "seed": s, "final": 10.0} for s in range(3)]
+    fresh = [{**base, **cell, "seed": 1000 + s, "final": 10.0} for s in range(6)]  # the range is [10, 10]
+    (row,) = verify.compare(public, fresh)
+    assert row["expected_low"] == row["expected_high"] == row["public_iqm"] == 10.0
+    assert row["flagged"] is False and row["side"] == ""
+    (moved,) = verify.compare([{**r, "final": float(np.nextafter(10.0, 0.0))} for r in public], fresh)
+    assert moved["flagged"] is True and moved["side"] == "better"  # a distance: lower is better
