@@ -110,3 +110,29 @@ def test_nearest_peers_helper_is_inclusive_too(n: int) -> None:
     for radius, expect in ((6.0, True), (float(np.nextafter(6.0, 0.0)), False)):
         index, mask = spin_envs.core.nearest_peers(x, radius, 4, arena_size=100.0)
         assert bool(mask[0].any() and 1 in index[0][mask[0]]) is expect
+
+
+def test_equidistant_peers_at_the_radius_fill_the_slots_in_index_order() -> None:
+    """Four peers all exactly at the radius and only two slots: the two lowest indices, in index order."""
+    centre = [50.0, 50.0]
+    positions = np.array([[50.0, 65.0], [35.0, 50.0], centre, [65.0, 50.0], [50.0, 35.0], [90.0, 90.0]])
+    peers, mask = _peer_slots("tracking", positions, k_max=2)
+    assert mask[2].tolist() == [1.0, 1.0]
+    np.testing.assert_array_equal(peers[2], [[0.0, 15.0], [-15.0, 0.0]])  # agents 0 and 1
+    # a nearer peer goes first whatever its index
+    positions[5] = [50.0, 56.0]
+    peers, mask = _peer_slots("tracking", positions, k_max=2)
+    np.testing.assert_array_equal(peers[2], [[0.0, 6.0], [0.0, 15.0]])  # agent 5, then agent 0
+
+
+def test_relative_entries_are_the_other_point_minus_the_agent() -> None:
+    """Targets and peers are seen relative to the agent: ``target − x`` and ``x_j − x``."""
+    env = spin_envs.make("multi_goal", n_agents=2, k_max=1).unwrapped
+    goals = [[10.0, 20.0], [90.0, 30.0], [50.0, 95.0]]
+    obs = env.reset_arrays(seed=0, options={"positions": [[40.0, 50.0], [48.0, 56.0]], "targets": goals})
+    lay = env.layout
+    np.testing.assert_array_equal(obs[0, lay["targets"]], [-30.0, -30.0, 50.0, -20.0, 10.0, 45.0])
+    np.testing.assert_array_equal(obs[1, lay["targets"]], [-38.0, -36.0, 42.0, -26.0, 2.0, 39.0])
+    np.testing.assert_array_equal(obs[0, lay["peers"]], [8.0, 6.0])
+    np.testing.assert_array_equal(obs[1, lay["peers"]], [-8.0, -6.0])
+    np.testing.assert_array_equal(obs[:, lay["position"]], [[40.0, 50.0], [48.0, 56.0]])

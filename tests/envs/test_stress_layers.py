@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+import scipy.stats
 
 import spin_envs
 
@@ -105,6 +106,19 @@ def test_noise_is_independent_across_peer_slots_and_steps(path: str) -> None:
     clean, seen, kinds = RUNS[path]({"noise_sigma": 1.0})
     diff = (seen.astype(np.float64) - clean.astype(np.float64))[:, kinds["full_peers"]]
     assert len(np.unique(diff)) > 0.99 * diff.size
+
+
+@pytest.mark.parametrize("path", list(RUNS))
+def test_noise_on_peer_slots_and_targets_is_gaussian(path: str) -> None:
+    """The standardised noise passes a Kolmogorov–Smirnov test against N(0, 1) (a shortcut in the
+    Box–Muller draw keeps the standard deviation near 1 but not the shape)."""
+    sigma = 0.5
+    clean, seen, kinds = RUNS[path]({"noise_sigma": sigma})
+    diff = (seen.astype(np.float64) - clean.astype(np.float64)) / sigma
+    for name in ("targets", "full_peers"):
+        sample = diff[:, kinds[name]].ravel()
+        assert scipy.stats.kstest(sample, "norm").pvalue > 1e-3, name
+        assert abs(scipy.stats.kurtosis(sample)) < 0.3, name
 
 
 @pytest.mark.parametrize("path", list(RUNS))

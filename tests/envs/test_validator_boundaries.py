@@ -12,7 +12,14 @@ import numpy as np
 import pytest
 
 import spin_envs
-from spin_envs.config import MAX_ENV_BYTES, CoverageConfig, MultiGoalConfig, TrackingConfig, WorldConfig
+from spin_envs.config import (
+    MAX_ENV_BYTES,
+    MAX_START_PACKING,
+    CoverageConfig,
+    MultiGoalConfig,
+    TrackingConfig,
+    WorldConfig,
+)
 from spin_envs.wrappers import CoordinateDropout, GaussianObservationNoise, stress_layers
 
 
@@ -75,6 +82,32 @@ def test_the_start_packing_limit_is_inclusive() -> None:
     )
     with pytest.raises(ValueError, match=exactly(message)):
         TrackingConfig(n_agents=294)
+
+
+def test_a_packing_fraction_of_exactly_the_limit_is_accepted() -> None:
+    """100 bodies whose radius makes the start packing fraction exactly 0.40 (to the last bit) are
+    accepted; one body more, or the next float of radius, is refused."""
+    side = 96.0
+    radius = math.sqrt(MAX_START_PACKING * side**2 / (100 * math.pi))
+    assert 100 * math.pi * radius**2 / side**2 == MAX_START_PACKING
+    assert TrackingConfig(n_agents=100, body_radius=radius).n_agents == 100
+    for changes in ({"n_agents": 101, "body_radius": radius}, {"n_agents": 100, "body_radius": up(radius)}):
+        with pytest.raises(ValueError, match=re.escape(f"n_agents={changes['n_agents']} is invalid: expected at most")):
+            TrackingConfig(**changes)
+
+
+def test_a_memory_estimate_of_exactly_the_limit_is_accepted() -> None:
+    """A Coverage config whose estimate is exactly ``MAX_ENV_BYTES`` is built; one agent more is refused."""
+    cfg = {"body_radius": 0.0, "k_max": 0, "lloyd_lattice": 41}
+    per_agent = (
+        CoverageConfig(n_agents=2, **cfg).estimated_bytes() - CoverageConfig(n_agents=1, **cfg).estimated_bytes()
+    )
+    fixed = CoverageConfig(n_agents=1, **cfg).estimated_bytes() - per_agent
+    n = (MAX_ENV_BYTES - fixed) // per_agent
+    assert n * per_agent + fixed == MAX_ENV_BYTES  # this lattice makes the limit reachable exactly
+    assert CoverageConfig(n_agents=n, **cfg).estimated_bytes() == MAX_ENV_BYTES
+    with pytest.raises(ValueError, match=re.escape(f"n_agents={n + 1} is invalid: expected at most {n:,} agents")):
+        CoverageConfig(n_agents=n + 1, **cfg)
 
 
 def test_the_memory_limit_is_inclusive() -> None:

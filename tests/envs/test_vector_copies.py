@@ -100,3 +100,21 @@ def test_a_masked_reset_gives_the_chosen_copy_its_own_path() -> None:
     np.testing.assert_array_equal(vec.world.targets[2], paths[2, 1])
     # the copies reset without a path move as the scenario says
     assert not np.array_equal(vec.world.targets[0], paths[0, 1])
+
+
+def test_a_later_reset_without_a_path_drops_it_for_that_copy_only() -> None:
+    """Copy 0 reset again without the option follows the scenario's own motion (as the single env
+    with that seed does); copy 1, not reset, keeps replaying its path."""
+    e, steps = 2, 5
+    vec = spin_envs.make_vec("tracking", num_envs=e, max_cycles=steps)
+    paths = _paths(e, steps, 1)
+    vec.reset(seed=1, options={"target_path": paths})
+    vec.step(np.full((e, 10, 5), 0.5))
+    obs, _ = vec.reset(seed=[5, None], options={"reset_mask": np.array([True, False])})
+    single = spin_envs.make("tracking", max_cycles=steps).unwrapped
+    np.testing.assert_array_equal(obs[0], single.reset_arrays(seed=5))
+    actions = np.full((e, 10, 5), 0.5)
+    obs = vec.step(actions)[0]
+    np.testing.assert_array_equal(obs[0], single.step_arrays(actions[0])[0])
+    np.testing.assert_array_equal(vec.world.targets[0], single.targets)
+    np.testing.assert_array_equal(vec.world.targets[1], paths[1, 2])

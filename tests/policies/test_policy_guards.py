@@ -60,7 +60,8 @@ def test_checked_observations_names_shape_and_entry(ctx: PolicyContext) -> None:
         checked_observations(bad, ctx)
     # the largest finite values are finite (their sum overflows, the exact check clears it)
     big = np.full((10, 30), np.finfo(np.float64).max)
-    assert checked_observations(big, ctx).shape == (10, 30)
+    with np.errstate(over="ignore"):
+        assert checked_observations(big, ctx).shape == (10, 30)
 
 
 def test_construction_guards(ctx: PolicyContext) -> None:
