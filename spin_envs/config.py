@@ -192,6 +192,52 @@ class WorldConfig:
 
 
 @dataclass(frozen=True)
+class FaultConfig:
+    """The five fault levels of a world (every one 0 by default: no fault; see docs/envs.md, "Faults").
+
+    Attributes:
+        attrition_rate: Probability that an agent fails permanently during the episode, at a
+            step uniform in ``{1, …, max_cycles}``; a failed agent stops and stays as an
+            obstacle. In ``[0, 1]``.
+        stuck_rate: Probability that an agent's actuators stall during the episode (same law
+            of onset); from then on its actions are ignored. In ``[0, 1]``.
+        byzantine_rate: Probability that an agent reports a false position to its peers for
+            the whole episode, displaced by ``BYZANTINE_SHIFT · sense_radius``. In ``[0, 1]``.
+        obs_delay: Every observation is this many steps old (the first ``obs_delay`` steps
+            repeat the reset observation). An integer in ``[0, max_cycles]``.
+        link_loss: Probability that each occupied peer slot is lost (zeroed and masked),
+            independently per slot, agent and step. In ``[0, 1]``.
+    """
+
+    attrition_rate: float = 0.0
+    stuck_rate: float = 0.0
+    byzantine_rate: float = 0.0
+    obs_delay: int = 0
+    link_loss: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("attrition_rate", "stuck_rate", "byzantine_rate", "link_loss"):
+            _number(name, getattr(self, name), 0, 1)
+        _int_at_least("obs_delay", self.obs_delay, 0)
+
+    @property
+    def active(self) -> bool:
+        """True if any fault is on (a level above 0)."""
+        return any(getattr(self, f.name) > 0 for f in fields(self))
+
+    def check_horizon(self, max_cycles: int) -> None:
+        """Refuse a delay longer than the episode (``max_cycles`` steps)."""
+        _require(
+            self.obs_delay <= max_cycles, "obs_delay", self.obs_delay, f"an integer in [0, max_cycles = {max_cycles}]"
+        )
+
+    @classmethod
+    def field_names(cls) -> list[str]:
+        """The fault options, in order."""
+        return [f.name for f in fields(cls)]
+
+
+@dataclass(frozen=True)
 class TrackingConfig(WorldConfig):
     """Tracking: one target on an oscillatory path, coordinates for ``L = 100``.
 

@@ -29,6 +29,9 @@ FloatArray = NDArray[np.float64]
 #: Up to this many agents neighbourhood queries scan every pair; above it, a grid of cells.
 DENSE_MAX = kernels.DENSE_MAX
 
+#: The ``shift`` of :func:`observe` when no agent lies about its position.
+_NO_SHIFT = np.zeros((0, 0, 2))
+
 #: Action layout, the MPE continuous order.
 ACTION_NAMES = ("hold", "left", "right", "down", "up")
 
@@ -123,6 +126,7 @@ def observe(
     targets: FloatArray,
     cfg: WorldConfig,
     out: NDArray[np.float32] | None = None,
+    shift: FloatArray | None = None,
 ) -> NDArray[np.float32]:
     """Observations ``(E, N, 4 + 2M + 3·k_max)`` float32 of every copy, in raw arena units.
 
@@ -137,10 +141,13 @@ def observe(
         targets: ``(E, M, 2)``.
         cfg: World configuration.
         out: Optional output array of the right shape.
+        shift: Optional ``(E, N, 2)`` displacement each agent adds to the position its
+            peers see (byzantine agents); peers are still chosen by true distance.
     """
     e, n, m = positions.shape[0], positions.shape[1], targets.shape[1]
     obs = np.empty((e, n, obs_dim(m, cfg.k_max)), np.float32) if out is None else out
-    kernels.observe(positions, velocities, targets, cfg.sense_radius, cfg.k_max, cfg.arena_size, obs)
+    offsets = _NO_SHIFT if shift is None else np.ascontiguousarray(shift, dtype=np.float64)
+    kernels.observe(positions, velocities, targets, cfg.sense_radius, cfg.k_max, cfg.arena_size, offsets, obs)
     return obs
 
 

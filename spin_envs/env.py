@@ -15,7 +15,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
-from spin_envs.config import WorldConfig
+from spin_envs.config import FaultConfig, WorldConfig
 from spin_envs.scenarios.base import FloatArray, Scenario
 from spin_envs.world import BatchedWorld
 
@@ -28,9 +28,28 @@ def build_config(config_cls: type[WorldConfig], config: WorldConfig | None, over
     unknown = sorted(set(overrides) - set(config_cls.field_names()))
     if unknown:
         raise TypeError(
-            f"unknown option(s) {unknown} for {config_cls.__name__}; valid options: {config_cls.field_names()}"
+            f"unknown option(s) {unknown} for {config_cls.__name__}; valid options: {config_cls.field_names()} "
+            f"and the fault options {FaultConfig.field_names()}"
         )
     return dataclasses.replace(base, **overrides) if overrides else base
+
+
+def split_faults(faults: FaultConfig | None, options: dict[str, Any]) -> tuple[FaultConfig, dict[str, Any]]:
+    """Take the fault levels (``attrition_rate=`` …) out of keyword options.
+
+    Args:
+        faults: Levels to start from (``None``: every fault off).
+        options: Keyword options; those named like a :class:`FaultConfig` field replace its levels.
+
+    Returns:
+        ``(the validated fault levels, the other options)``.
+    """
+    names = FaultConfig.field_names()
+    levels = {k: v for k, v in options.items() if k in names}
+    start = faults if faults is not None else FaultConfig()
+    if not isinstance(start, FaultConfig):
+        raise TypeError(f"faults must be a FaultConfig, got {type(start).__name__}")
+    return dataclasses.replace(start, **levels), {k: v for k, v in options.items() if k not in names}
 
 
 class SwarmEnv(ParallelEnv):
@@ -39,7 +58,10 @@ class SwarmEnv(ParallelEnv):
     Args:
         config: A scenario config; ``None`` takes the paper's defaults.
         render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
-        **overrides: Config fields to replace (``n_agents=25``, ``reward_mode="zero"``…).
+        faults: Fault levels (``None``: no fault). Under attrition a failed agent terminates
+            (``terminations[a] = True``) and leaves :attr:`agents`; its body stays in the arena.
+        **overrides: Config fields to replace (``n_agents=25``, ``reward_mode="zero"``…) and
+            fault levels (``attrition_rate=0.3``…, fields of :class:`~spin_envs.config.FaultConfig`).
     """
 
     metadata: dict[str, Any] = {
@@ -50,7 +72,14 @@ class SwarmEnv(ParallelEnv):
     }
     scenario: Scenario
 
-    def __init__(self, config: WorldConfig | None = None, render_mode: str | None = None, **overrides: Any) -> None:
+    def __init__(
+        self,
+        config: WorldConfig | None = None,
+        render_mode: str | None = None,
+        faults: FaultConfig | None = None,
+        **overrides: Any,
+    ) -> None:
+        faults, overrides = split_faults(faults, overrides)
         self.config = build_config(self.scenario.config_cls, config, overrides)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -58,7 +87,7 @@ class SwarmEnv(ParallelEnv):
             )
         self.render_mode = render_mode
         cfg = self.config
-        self.world = BatchedWorld(self.scenario, cfg, 1)
+        self.world = BatchedWorld(self.scenario, cfg, 1, faults=faults)
         self.possible_agents = [f"agent_{i}" for i in range(cfg.n_agents)]
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
@@ -146,8 +175,18 @@ class SwarmEnv(ParallelEnv):
         return self.scenario.name
 
     def task_metric(self) -> float:
-        """Primary task metric of the current true state (see ``scenario.metric``)."""
+        """Primary task metric of the current true state (see ``scenario.metric``), over the
+        surviving agents under attrition (NaN once every agent has failed)."""
         return float(self.world.task_metric()[0])
+
+    @property
+    def alive(self) -> NDArray[np.bool_]:
+        """``(N,)`` True for the agents that have not failed (indexed like :attr:`possible_agents`)."""
+        return self.world.alive[0]
+
+    def failed_fraction(self) -> float:
+        """Fraction of the swarm that has failed so far (0 without attrition)."""
+        return float(self.world.failed_fraction()[0])
 
     def state(self) -> NDArray[np.float32]:
         """Global state: positions (2N), velocities (2N), targets (2M), ``t / max_cycles``."""
@@ -191,7 +230,14 @@ class SwarmEnv(ParallelEnv):
             ``(observations, rewards, terminations, truncations, infos)`` dicts.
         """
         batch = self._actions_to_array(actions)
+        if len(self.agents) < self.config.n_agents:
+            # Failed agents send no action: theirs are ignored by the world anyway.
+            full = np.zeros((self.config.n_agents, 5))
+            full[[self._index[a] for a in self.agents]] = batch
+            batch = full
         obs, reward, truncated = self.step_arrays(batch)
+        if self.world.fault_state is not None and self.world.fault_state.attrition:
+            return self._step_dicts(obs, reward, truncated)
         rewards = dict.fromkeys(self._info_dict, reward)
         terminations = self._flag_dicts[False].copy()
         truncations = self._flag_dicts[truncated].copy()
@@ -201,6 +247,19 @@ class SwarmEnv(ParallelEnv):
             self.agents = []
             self._live = frozenset()
         return observations, rewards, terminations, truncations, infos
+
+    def _step_dicts(self, obs: NDArray[np.float32], reward: float, truncated: bool):
+        """The step's dicts under attrition: keyed by the agents live before the step; those
+        that failed in it are terminated and leave :attr:`agents`."""
+        before = self.agents
+        alive = self.world.alive[0]
+        observations = {a: obs[self._index[a]] for a in before}
+        terminations = {a: not alive[self._index[a]] for a in before}
+        self.agents = [] if truncated else [a for a in before if not terminations[a]]
+        self._live = frozenset(self.agents)
+        rewards = dict.fromkeys(before, reward)
+        truncations = dict.fromkeys(before, truncated)
+        return observations, rewards, terminations, truncations, dict.fromkeys(before, self._empty_info)
 
     def step_arrays(self, actions: NDArray[np.floating]) -> tuple[NDArray[np.float32], float, bool]:
         """Batched step on stacked arrays (the fast path used by trainers).
@@ -212,7 +271,10 @@ class SwarmEnv(ParallelEnv):
             ``(observations (N, obs_dim), team_reward, truncated)``; ``truncated`` is a Python bool.
         """
         if self.world.needs_reset[0]:
-            raise RuntimeError("step() called before reset() or after the episode was truncated; call reset() first")
+            raise RuntimeError(
+                "step() called before reset() or after the episode ended (truncated, or every agent failed); "
+                "call reset() first"
+            )
         obs, reward, truncated = self.world.step(actions, batched=False)
         if self.render_mode == "human":
             self.render()
@@ -222,7 +284,10 @@ class SwarmEnv(ParallelEnv):
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict keyed by agent, got {type(actions).__name__}")
         if self._needs_reset:
-            raise RuntimeError("step() called before reset() or after the episode was truncated; call reset() first")
+            raise RuntimeError(
+                "step() called before reset() or after the episode ended (truncated, or every agent failed); "
+                "call reset() first"
+            )
         # Most callers build the dict from ``env.agents``: same keys, same order, same string
         # objects, so one list comparison (identity first) replaces the set comparison and
         # the N lookups.

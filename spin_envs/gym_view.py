@@ -2,8 +2,9 @@
 
 The observation is the joint observation ``(N, obs_dim)``, the action the joint
 action ``(N, 5)``; the reward is the team reward (every agent's reward is the same),
-``terminated`` is always ``False`` and ``truncated`` becomes ``True`` after
-``max_cycles`` steps. The parallel env underneath draws from this view's
+``terminated`` is ``True`` once every agent has failed (attrition; never otherwise) and
+``truncated`` becomes ``True`` after ``max_cycles`` steps. A failed agent's row of the
+observation is all zeros and its row of the action is ignored. The parallel env underneath draws from this view's
 ``np_random``, so ``gymnasium``'s seeding rules hold.
 """
 
@@ -46,6 +47,8 @@ class CentralizedSwarmEnv(gymnasium.Env):
         super().reset(seed=seed)
         # The parallel env draws from this view's generator.
         self._base.np_random = self.np_random
+        if seed is not None:
+            self._base.world.seed_streams(0, seed)
         if self._wrapped:
             if seed is not None:
                 layer = self.parallel_env
@@ -58,15 +61,22 @@ class CentralizedSwarmEnv(gymnasium.Env):
         return self._base.reset_arrays(options=options).copy(), {}
 
     def step(self, action: NDArray[np.floating]):
+        base = self._base
         if self._wrapped:
-            agents = self._base.possible_agents
-            obs, rewards, _, truncs, _ = self.parallel_env.step(dict(zip(agents, np.asarray(action), strict=True)))
-            return self._stack(obs), float(rewards[agents[0]]), False, bool(truncs[agents[0]]), {}
-        obs, reward, truncated = self._base.step_arrays(action)
-        return obs.copy(), reward, False, truncated, {}
+            rows = np.asarray(action)
+            live = self.parallel_env.agents
+            obs, rewards, _, truncs, _ = self.parallel_env.step({a: rows[base._index[a]] for a in live})
+            first = live[0]
+            return self._stack(obs), float(rewards[first]), bool(base.world.terminated[0]), bool(truncs[first]), {}
+        obs, reward, truncated = base.step_arrays(action)
+        return obs.copy(), reward, bool(base.world.terminated[0]), truncated, {}
 
     def _stack(self, obs: dict[str, NDArray[np.float32]]) -> NDArray[np.float32]:
-        return np.stack([obs[a] for a in self._base.possible_agents])
+        # Agents that failed in an earlier step are not in the dict: their rows stay zero.
+        out = np.zeros((self._base.config.n_agents, self._base.obs_dim), np.float32)
+        for agent, row in obs.items():
+            out[self._base._index[agent]] = row
+        return out
 
     def render(self) -> NDArray[np.uint8] | None:
         return self._base.render()

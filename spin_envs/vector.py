@@ -1,19 +1,22 @@
 """``SwarmVectorEnv``: ``E`` copies of a scenario as one Gymnasium vector env, stepped in one array step.
 
 Each sub-env is the centralised view of one copy: observation ``(N, obs_dim)`` float32,
-action ``(N, 5)`` in ``[0, 1]``, the team reward, ``terminated`` always False and
-``truncated`` after ``max_cycles`` steps. The batch: observations ``(E, N, obs_dim)``,
-actions ``(E, N, 5)``, rewards, terminations and truncations ``(E,)``.
+action ``(N, 5)`` in ``[0, 1]``, the team reward, ``terminated`` when every agent of the
+copy has failed (attrition; never otherwise) and ``truncated`` after ``max_cycles`` steps.
+The batch: observations ``(E, N, obs_dim)``, actions ``(E, N, 5)``, rewards, terminations
+and truncations ``(E,)``. Under attrition the shapes stay fixed: a failed agent's row is all
+zeros and ``infos["alive"]`` ``(E, N)`` bool (mask ``infos["_alive"]``, every copy) says which
+agents are live; the reward and :meth:`SwarmVectorEnv.task_metric` are over the survivors.
 
 Seeding follows Gymnasium's convention for sub-envs: ``reset(seed=s)`` resets copy ``e``
 with seed ``s + e`` (a list gives one seed per copy), so copy ``e`` plays exactly the
 episode of ``spin_envs.make(id).reset(seed=s + e)``, stress included.
 
-Autoreset: ``autoreset_mode="next_step"`` (Gymnasium's default): a copy truncated by a step
-is reset by the next ``step`` call, which ignores that copy's action and returns its first
-observation with reward 0 and both flags False. ``"same_step"``: the truncated copy is reset
-within the same step; its last observation is in ``infos["final_obs"]`` (an object array,
-``None`` for the other copies, mask ``infos["_final_obs"]``).
+Autoreset: ``autoreset_mode="next_step"`` (Gymnasium's default): a copy truncated or
+terminated by a step is reset by the next ``step`` call, which ignores that copy's action
+and returns its first observation with reward 0 and both flags False. ``"same_step"``: the
+copy is reset within the same step; its last observation is in ``infos["final_obs"]`` (an
+object array, ``None`` for the other copies, mask ``infos["_final_obs"]``).
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from numpy.typing import NDArray
 
-from spin_envs.env import build_config
+from spin_envs.env import build_config, split_faults
 from spin_envs.registry import REGISTRY, resolve_id
 from spin_envs.scenarios.base import FloatArray
 from spin_envs.world import BatchedWorld
@@ -43,7 +46,8 @@ class SwarmVectorEnv(VectorEnv):
         noise_sigma: Gaussian observation noise (per copy, its own seeded stream).
         dropout_rate: Coordinate dropout (per copy, its own seeded stream).
         autoreset_mode: ``"next_step"`` (default) or ``"same_step"`` (see the module doc).
-        **overrides: Config fields of the scenario.
+        **overrides: Config fields of the scenario and fault levels (``attrition_rate=`` …,
+            fields of :class:`~spin_envs.config.FaultConfig`; each copy draws its own faults).
     """
 
     def __init__(
@@ -58,12 +62,15 @@ class SwarmVectorEnv(VectorEnv):
     ) -> None:
         entry = REGISTRY[resolve_id(env_id)]
         scenario = entry.env_cls.scenario
+        faults, overrides = split_faults(None, overrides)
         self.config = build_config(scenario.config_cls, None, {**entry.defaults, **overrides})
         mode = autoreset_mode.value if isinstance(autoreset_mode, AutoresetMode) else autoreset_mode
         if mode not in _MODES:
             raise ValueError(f"autoreset_mode={autoreset_mode!r} is invalid: expected one of {list(_MODES)}")
         self.autoreset_mode = _MODES[mode]
-        self.world = BatchedWorld(scenario, self.config, num_envs, stress_layers(noise_sigma, dropout_rate))
+        self.world = BatchedWorld(
+            scenario, self.config, num_envs, stress_layers(noise_sigma, dropout_rate), faults=faults
+        )
         self.scenario = scenario
         self.num_envs = self.world.num_envs
         n, d = self.config.n_agents, self.world.obs_dim
@@ -83,6 +90,7 @@ class SwarmVectorEnv(VectorEnv):
         self.render_mode = None
         self.spec = None
         self._autoreset = np.zeros(self.num_envs, bool)
+        self._attrition = self.world.faults.attrition_rate > 0
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -96,7 +104,7 @@ class SwarmVectorEnv(VectorEnv):
                 give each copy's start (rows of copies not reset are ignored).
 
         Returns:
-            ``(observations (E, N, obs_dim), {})``.
+            ``(observations (E, N, obs_dim), infos)``; ``infos`` holds ``"alive"`` under attrition.
         """
         options = dict(options or {})
         mask = np.asarray(options.pop("reset_mask", np.ones(self.num_envs, bool)))
@@ -116,7 +124,8 @@ class SwarmVectorEnv(VectorEnv):
         per_copy = [{k: np.asarray(v)[e] for k, v in options.items()} for e in copies.tolist()]
         self.world.reset(copies, [seeds[e] for e in copies.tolist()], per_copy)
         self._autoreset[copies] = False
-        return self.world.obs.copy(), {}
+        infos = {"alive": self.world.alive, "_alive": np.ones(self.num_envs, bool)} if self._attrition else {}
+        return self.world.obs.copy(), infos
 
     def step(
         self, actions: NDArray[Any]
@@ -125,24 +134,37 @@ class SwarmVectorEnv(VectorEnv):
         pending = self._autoreset if self._autoreset.any() else None
         obs, reward, truncated = self.world.step(actions, reset=pending)
         truncated = truncated.copy()
+        terminated = self.world.terminated.copy()
         infos: dict[str, Any] = {}
         out = obs  # a fresh array from the world at every step
+        ended = truncated | terminated
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
-            self._autoreset = truncated.copy()
+            self._autoreset = ended
         else:
-            done = np.flatnonzero(truncated)
+            done = np.flatnonzero(ended)
             if len(done):
                 final = np.full(self.num_envs, None, dtype=object)
                 for e in done.tolist():
                     final[e] = out[e].copy()
-                infos = {"final_obs": final, "_final_obs": truncated.copy()}
+                infos = {"final_obs": final, "_final_obs": ended}
                 out = self.world.reset(done)
-        return out, reward, np.zeros(self.num_envs, bool), truncated, infos
+        if self._attrition:  # of the observations returned (reset copies: every agent live)
+            infos = {**infos, "alive": self.world.alive, "_alive": np.ones(self.num_envs, bool)}
+        return out, reward, terminated, truncated, infos
 
     # --------------------------------------------------------------- ground truth
     def task_metric(self) -> FloatArray:
-        """``(E,)`` primary task metric of each copy's true state."""
+        """``(E,)`` primary task metric of each copy's true state, over its surviving agents."""
         return self.world.task_metric()
+
+    @property
+    def alive(self) -> NDArray[np.bool_]:
+        """``(E, N)`` True for the agents that have not failed."""
+        return self.world.alive
+
+    def failed_fraction(self) -> FloatArray:
+        """``(E,)`` fraction of each copy's agents that have failed so far."""
+        return self.world.failed_fraction()
 
     def state(self) -> NDArray[np.float32]:
         """``(E, 4N + 2M + 1)`` global states."""

@@ -18,7 +18,8 @@ from gymnasium.utils import seeding
 from numpy.typing import NDArray
 
 from spin_envs import core, kernels
-from spin_envs.config import WorldConfig
+from spin_envs.config import FaultConfig, WorldConfig
+from spin_envs.faults import FaultState
 from spin_envs.scenarios.base import FloatArray, Scenario, stack_tasks
 from spin_envs.validation import RESET_KEYS, check_actions, check_reset_options
 
@@ -58,6 +59,7 @@ class BatchedWorld:
         config: Its config.
         num_envs: Number of copies ``E``.
         stress: Observation-stress layers, applied in order.
+        faults: Fault levels (:class:`~spin_envs.config.FaultConfig`; ``None``: no fault).
 
     Attributes:
         positions: ``(E, N, 2)`` true positions.
@@ -67,10 +69,21 @@ class BatchedWorld:
         obs: ``(E, N, obs_dim)`` float32, the latest observations (stress applied); a new
             array after every reset and step, so earlier ones stay as they were.
         needs_reset: ``(E,)`` True for copies that were never reset or are truncated.
+        terminated: ``(E,)`` True for copies whose agents have all failed (attrition).
+        faults: The fault levels; ``fault_state`` their per-copy draws (``None`` without faults).
+
+    Observations under attrition keep their shape: the row of a failed agent is all zeros
+    (it observes nothing), while its body is still seen by its peers; :attr:`alive` says
+    which rows are live.
     """
 
     def __init__(
-        self, scenario: Scenario, config: WorldConfig, num_envs: int = 1, stress: Sequence[Stress] = ()
+        self,
+        scenario: Scenario,
+        config: WorldConfig,
+        num_envs: int = 1,
+        stress: Sequence[Stress] = (),
+        faults: FaultConfig | None = None,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs={num_envs!r} is invalid: expected an integer >= 1")
@@ -86,6 +99,7 @@ class BatchedWorld:
         self.t = np.zeros(e, np.int64)
         self.obs = np.zeros((e, n, self.obs_dim), np.float32)
         self.needs_reset = np.ones(e, bool)
+        self.terminated = np.zeros(e, bool)
         self.rngs: list[np.random.Generator | None] = [None] * e
         self.task: dict[str, NDArray[Any]] | None = None
         self._path: FloatArray | None = None  # (E, T + 1, M, 2) recorded target paths
@@ -93,6 +107,10 @@ class BatchedWorld:
         self.stress = tuple(stress)
         self._keys = np.zeros((len(self.stress), e), np.uint64)
         self._counters = np.zeros(e, np.uint64)
+        self._keyed = np.zeros(e, bool)  # copies whose streams have a key
+        self.faults = faults if faults is not None else FaultConfig()
+        self.fault_state = FaultState(self.faults, config, e) if self.faults.active else None
+        self._counted = bool(self.stress) or self.fault_state is not None
         bound = 2.0 * config.arena_size
         self.obs_low = np.full(self.obs_dim, -bound, np.float32)
         self.obs_high = np.full(self.obs_dim, bound, np.float32)
@@ -131,18 +149,29 @@ class BatchedWorld:
         cfg = self.config
         for copy, seed, opts in zip(idx.tolist(), seeds, options, strict=True):
             self._reset_copy(copy, seed, opts, cfg)
-        self._observe(idx)
+        self._draw_faults(idx)
+        self._observe(idx, idx)
         return self.obs
+
+    def seed_streams(self, copy: int, seed: int | None) -> None:
+        """Key copy ``copy``'s stress and fault streams from ``seed`` without touching its generator."""
+        for layer, stress in enumerate(self.stress):
+            self._keys[layer, copy] = stress.stream_key(seed)
+        if self.fault_state is not None:
+            self.fault_state.rekey(copy, seed)
+        self._counters[copy] = 0
+        self._keyed[copy] = True
+
+    def _draw_faults(self, copies: NDArray[np.int64]) -> None:
+        if self.fault_state is not None and len(copies):
+            self.fault_state.draw(copies, self._counters[copies], self.max_cycles)
 
     def _reset_copy(self, copy: int, seed: int | None, opts: dict[str, Any] | None, cfg: WorldConfig) -> None:
         if seed is not None:
             self.rngs[copy], _ = seeding.np_random(seed)
-        first_reset = self.rngs[copy] is None
         rng = self.rng(copy)
-        if seed is not None or first_reset:
-            for layer, stress in enumerate(self.stress):
-                self._keys[layer, copy] = stress.stream_key(seed)
-            self._counters[copy] = 0
+        if seed is not None or not self._keyed[copy]:
+            self.seed_streams(copy, seed)
         given = check_reset_options(opts, cfg, self.n_targets, self.max_cycles)
         self.positions[copy] = core.sample_start(rng, cfg)
         task = self.scenario.sample_task(rng, cfg)
@@ -169,6 +198,7 @@ class BatchedWorld:
             self._path[copy, len(path) :] = path[-1]
         self.t[copy] = 0
         self.needs_reset[copy] = False
+        self.terminated[copy] = False
         self.targets[copy] = self._targets_at(np.array([copy]))[0]
 
     # ------------------------------------------------------------------- step
@@ -197,22 +227,30 @@ class BatchedWorld:
                 "call reset() first"
             )
         a = check_actions(actions, self.num_envs, cfg.n_agents, cfg.strict_actions, batched)
+        if self.fault_state is not None:
+            a = self.fault_state.hold(a, self.velocities, self.t)
         core.step_world(self.positions, self.velocities, a, cfg)
         self.t += 1
         self.targets[:] = self._targets_at(None)
         reset_idx = np.flatnonzero(reset) if reset is not None else np.empty(0, np.int64)
         for copy in reset_idx.tolist():
             self._reset_copy(copy, None, None, cfg)
-        self._observe(None)
+        self._draw_faults(reset_idx)
+        self._observe(None, reset_idx)
+        alive = self.alive if self.fault_state is not None and self.fault_state.attrition else None
         if cfg.reward_mode == "zero":
             reward = np.zeros(self.num_envs)
+        elif alive is not None:
+            reward = self.scenario.survivor_reward(self.positions, self.targets, alive, cfg)
         else:
             reward = np.asarray(self.scenario.reward(self.positions, self.targets, cfg), dtype=np.float64)
         truncated = self.t >= self.max_cycles
+        if alive is not None:
+            self.terminated = ~alive.any(axis=1)
         if len(reset_idx):
             reward[reset_idx] = 0.0
             truncated[reset_idx] = False
-        self.needs_reset |= truncated
+        self.needs_reset |= truncated | self.terminated
         return self.obs, reward, truncated
 
     def _targets_at(self, copies: NDArray[np.int64] | None) -> FloatArray:
@@ -229,30 +267,53 @@ class BatchedWorld:
             targets[rows] = self._path[chosen, step]
         return targets
 
-    def _observe(self, copies: NDArray[np.int64] | None) -> None:
+    def _observe(self, copies: NDArray[np.int64] | None, fresh: NDArray[np.int64]) -> None:
         # A fresh array each time: observations handed out earlier (PettingZoo dicts hold
-        # row views) must not change under the caller's feet.
-        cfg = self.config
-        if copies is None or len(copies) == self.num_envs:
-            self.obs = core.observe(self.positions, self.velocities, self.targets, cfg)
-            self._stress(self.obs, np.arange(self.num_envs))
-            return
-        obs = core.observe(self.positions[copies], self.velocities[copies], self.targets[copies], cfg)
-        self._stress(obs, copies)
-        self.obs = self.obs.copy()
-        self.obs[copies] = obs
-
-    def _stress(self, obs: NDArray[np.float32], copies: NDArray[np.int64]) -> None:
-        if not self.stress:
-            return
-        counters = self._counters[copies]
+        # row views) must not change under the caller's feet. ``fresh``: the copies whose
+        # observation is a reset observation (a delay never holds those back).
+        # Order: true observation (byzantine shifts inside), lost links, delay, stress
+        # layers, failed rows zeroed; the PettingZoo stress wrappers sit on top in the same order.
+        cfg, faults = self.config, self.fault_state
+        whole = copies is None or len(copies) == self.num_envs
+        idx = np.arange(self.num_envs) if copies is None else copies
+        if whole:
+            shift = None if faults is None else faults.shift_of(None)
+            obs = core.observe(self.positions, self.velocities, self.targets, cfg, shift=shift)
+        else:
+            shift = None if faults is None else faults.shift_of(idx)
+            pos, vel, tgt = self.positions[idx], self.velocities[idx], self.targets[idx]
+            obs = core.observe(pos, vel, tgt, cfg, shift=shift)
+        counters = self._counters[idx]
+        if faults is not None:
+            obs = faults.observe(obs, idx, counters, self.layout, fresh)
         for layer, stress in enumerate(self.stress):
-            apply_stress(obs, stress, self._keys[layer, copies], counters, self.layout, self.obs_low, self.obs_high)
-        self._counters[copies] = counters + np.uint64(1)
+            apply_stress(obs, stress, self._keys[layer, idx], counters, self.layout, self.obs_low, self.obs_high)
+        if faults is not None:
+            faults.zero_failed(obs, idx, self.t[idx])
+        if self._counted:
+            self._counters[idx] = counters + np.uint64(1)
+        if whole:
+            self.obs = obs
+        else:
+            self.obs = self.obs.copy()
+            self.obs[idx] = obs
 
     # ------------------------------------------------------------ evaluation
+    @property
+    def alive(self) -> NDArray[np.bool_]:
+        """``(E, N)`` True for the agents that have not failed (all of them without attrition)."""
+        if self.fault_state is None:
+            return np.ones(self.positions.shape[:2], bool)
+        return self.fault_state.alive(self.t)
+
+    def failed_fraction(self) -> FloatArray:
+        """``(E,)`` fraction of each copy's agents that have failed so far."""
+        return 1.0 - self.alive.mean(axis=1)
+
     def task_metric(self) -> FloatArray:
-        """``(E,)`` primary task metric of each copy's true state."""
+        """``(E,)`` primary task metric of each copy's true state, over its surviving agents (NaN if none is left)."""
+        if self.fault_state is not None and self.fault_state.attrition:
+            return self.scenario.survivor_metric(self.positions, self.targets, self.alive, self.config)
         return np.asarray(self.scenario.task_metric(self.positions, self.targets, self.config), dtype=np.float64)
 
     def state(self) -> NDArray[np.float32]:

@@ -54,19 +54,36 @@ class _ObservationStress(BaseParallelWrapper):
     def state(self) -> NDArray[np.float32]:
         return self.env.state()
 
-    def _apply(self, observations: dict[str, NDArray[np.float32]]) -> dict[str, NDArray[np.float32]]:
+    def _apply(
+        self, observations: dict[str, NDArray[np.float32]], terminations: dict[str, bool] | None = None
+    ) -> dict[str, NDArray[np.float32]]:
         if not observations:
             return observations
         if self._key is None:
             self.seed_stress(None)
         agents = list(observations)
-        stacked = np.stack([observations[a] for a in agents])[None]
+        base = self._base
+        n = base.config.n_agents
+        rows = None if len(agents) == n else [base._index[a] for a in agents]
+        if rows is None:
+            stacked = np.stack([observations[a] for a in agents])[None]
+        else:
+            # Rows at the agents' own indices, so that each entry draws what it draws in a
+            # batched world, where failed agents keep their rows.
+            stacked = np.zeros((1, n, base.obs_dim), np.float32)
+            stacked[0, rows] = np.stack([observations[a] for a in agents])
         keys = np.array([self._key], np.uint64)
         counters = np.array([self._counter], np.uint64)
-        world = self._base.world
+        world = base.world
         apply_stress(stacked, self.stress, keys, counters, world.layout, world.obs_low, world.obs_high)
         self._counter += 1
-        return dict(zip(agents, stacked[0], strict=True))
+        out = dict(zip(agents, stacked[0] if rows is None else stacked[0, rows], strict=True))
+        if terminations:
+            # A failed agent's last observation stays the zero row the world gave it.
+            for agent, failed in terminations.items():
+                if failed:
+                    out[agent] = observations[agent]
+        return out
 
     def seed_stress(self, seed: int | None) -> None:
         """Rekey this wrapper's stream only (the env's generator is untouched); ``None`` draws a fresh key."""
@@ -81,7 +98,8 @@ class _ObservationStress(BaseParallelWrapper):
 
     def step(self, actions: dict[str, Any]):
         obs, rewards, terms, truncs, infos = self.env.step(actions)
-        return self._apply(obs), rewards, terms, truncs, infos
+        failures = terms if self._base.world.faults.attrition_rate > 0 else None
+        return self._apply(obs, failures), rewards, terms, truncs, infos
 
     def render(self, mode: str | None = None) -> Any:
         """Render the true state, as :meth:`spin_envs.env.SwarmEnv.render` (``mode`` too, which

@@ -15,9 +15,11 @@ Modules: :mod:`~spin_envs.kernels.grid` (the cell grid and the compile settings)
 :mod:`~spin_envs.kernels.sequential` (the prototype's pair-by-pair exclusion),
 :mod:`~spin_envs.kernels.observe` (peer search and observations),
 :mod:`~spin_envs.kernels.points` (nearest targets, the action check, lattice owners) and
-:mod:`~spin_envs.kernels.stress` (observation noise and dropout).
+:mod:`~spin_envs.kernels.stress` (observation noise and dropout) and
+:mod:`~spin_envs.kernels.faults` (fault draws, stalled actuators, lost links, failed rows).
 """
 
+from spin_envs.kernels.faults import NEVER, draw_onsets, draw_shifts, hold_faulty, lose_links, zero_failed
 from spin_envs.kernels.grid import DENSE_MAX
 from spin_envs.kernels.motion import exclusion_vectorized, integrate
 from spin_envs.kernels.observe import nearest_peers, observe
@@ -27,14 +29,20 @@ from spin_envs.kernels.stress import stress_observations
 
 __all__ = [
     "DENSE_MAX",
+    "NEVER",
     "PUSH_TOLERANCE",
     "action_status",
+    "draw_onsets",
+    "draw_shifts",
     "exclusion_sequential",
     "exclusion_vectorized",
+    "hold_faulty",
     "integrate",
+    "lose_links",
     "nearest_peers",
     "nearest_points",
     "nearest_two",
     "observe",
     "stress_observations",
+    "zero_failed",
 ]

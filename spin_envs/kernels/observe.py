@@ -110,18 +110,26 @@ def nearest_peers(pos, radius, k, side, index, mask):  # pragma: no cover - comp
 
 
 @jit
-def observe(pos, vel, tgt, radius, k, side, obs):  # pragma: no cover - compiled
+def observe(pos, vel, tgt, radius, k, side, shift, obs):  # pragma: no cover - compiled
     """Write observations ``(E, N, 4 + 2M + 3k)`` float32 of every copy.
 
     Layout per agent: own position (2), own velocity (2), targets relative to the agent
     (2M), relative positions of the ``k`` nearest peers within ``radius`` (inclusive;
     nearest first, ties by index; zero in empty slots) (2k), peer mask (k).
+
+    Args:
+        shift: ``(E, N, 2)`` displacement each agent adds to the position it reports to its
+            peers (byzantine agents), or an empty ``(0, 0, 2)`` array for none. Peers are
+            still chosen and ranked by true distance; a shifted relative position is clipped
+            into ``[−2·side, 2·side]`` (the observation space).
     """
     n, m = pos.shape[1], tgt.shape[1]
     t_end = 4 + 2 * m
     r2 = radius * radius
     d2s = np.empty(n + 1)  # a spare slot for the branch-free gather
     js = np.empty(n + 1, np.int64)
+    shifted = shift.shape[0] > 0
+    bound = 2.0 * side
     for e in range(pos.shape[0]):
         p = pos[e]
         cx, cy, start, members, width, sorted_xy = _grid_or_none(p, radius, side)
@@ -144,6 +152,10 @@ def observe(pos, vel, tgt, radius, k, side, obs):  # pragma: no cover - compiled
                 rank = _rank(d2s, js, count, a)
                 if rank < k:
                     j = js[a]
-                    row[t_end + 2 * rank] = p[j, 0] - x
-                    row[t_end + 2 * rank + 1] = p[j, 1] - y
+                    if shifted:
+                        row[t_end + 2 * rank] = min(max((p[j, 0] + shift[e, j, 0]) - x, -bound), bound)
+                        row[t_end + 2 * rank + 1] = min(max((p[j, 1] + shift[e, j, 1]) - y, -bound), bound)
+                    else:
+                        row[t_end + 2 * rank] = p[j, 0] - x
+                        row[t_end + 2 * rank + 1] = p[j, 1] - y
                     row[t_end + 2 * k + rank] = 1.0

@@ -127,6 +127,14 @@ class Scenario(Generic[C]):
         """The primary task metric ``(E,)`` of each copy's true state (see :attr:`metric`)."""
         raise NotImplementedError
 
+    def survivor_metric(self, positions: FloatArray, targets: FloatArray, alive: NDArray[np.bool_], cfg: C) -> FloatArray:
+        """:meth:`task_metric` ``(E,)`` over each copy's surviving agents (``alive`` ``(E, N)``); NaN for none."""
+        return over_survivors(self.task_metric, positions, targets, alive, cfg, np.nan)
+
+    def survivor_reward(self, positions: FloatArray, targets: FloatArray, alive: NDArray[np.bool_], cfg: C) -> FloatArray:
+        """:meth:`reward` ``(E,)`` over each copy's surviving agents; 0 for a copy with none left."""
+        return over_survivors(self.reward, positions, targets, alive, cfg, 0.0)
+
     def task_distances(self, positions: FloatArray, targets: FloatArray, cfg: C) -> FloatArray:
         """Per-agent distance ``(E, N)`` to the nearest target point (for P90/MAD-style summaries)."""
         return nearest_distances(positions, targets)
@@ -207,6 +215,35 @@ def nearest_points(positions: FloatArray, points: FloatArray) -> tuple[FloatArra
 def nearest_distances(positions: FloatArray, points: FloatArray) -> FloatArray:
     """Distance ``(..., N)`` from each position ``(..., N, 2)`` to its nearest point ``(..., M, 2)``."""
     return nearest_points(positions, points)[0]
+
+
+def over_survivors(
+    score: Any, positions: FloatArray, targets: FloatArray, alive: NDArray[np.bool_], cfg: Any, empty: float
+) -> FloatArray:
+    """``score(positions, targets, cfg)`` ``(E,)`` of each copy over its surviving agents only.
+
+    Copies with the same number of survivors are scored in one call (at most ``N + 1``
+    calls, whatever ``E``), so that every scenario's own array code serves unchanged.
+
+    Args:
+        score: A per-copy score over stacked arrays (a scenario's ``task_metric`` or ``reward``).
+        positions: ``(E, N, 2)``.
+        targets: ``(E, M, 2)``.
+        alive: ``(E, N)`` bool, True for a surviving agent.
+        cfg: The world's config.
+        empty: The value of a copy with no survivor.
+    """
+    if alive.all():
+        return np.asarray(score(positions, targets, cfg), dtype=np.float64)
+    counts = alive.sum(axis=1)
+    out = np.full(len(counts), empty, dtype=np.float64)
+    for count in np.unique(counts).tolist():
+        if count == 0:
+            continue
+        rows = np.flatnonzero(counts == count)
+        kept = positions[rows][alive[rows]].reshape(len(rows), count, 2)
+        out[rows] = score(kept, targets[rows], cfg)
+    return out
 
 
 def stack_tasks(tasks: list[Task]) -> Task:
