@@ -224,11 +224,15 @@ class SwarmEnv(ParallelEnv):
         """Advance every agent one step.
 
         Args:
-            actions: ``{agent: (5,) array}`` for every live agent, in ``[0, 1]``.
+            actions: ``{agent: (5,) array}`` for every live agent, in ``[0, 1]``; actions of
+                agents that have failed (attrition) may be given and are ignored, as TorchRL's
+                ``PettingZooWrapper`` sends one for every possible agent.
 
         Returns:
             ``(observations, rewards, terminations, truncations, infos)`` dicts.
         """
+        if self.agents and len(self.agents) < self.config.n_agents and isinstance(actions, dict):
+            actions = {a: v for a, v in actions.items() if a in self._live or a not in self._index}
         batch = self._actions_to_array(actions)
         if len(self.agents) < self.config.n_agents:
             # Failed agents send no action: theirs are ignored by the world anyway.

@@ -56,13 +56,17 @@ def test_gymnasium_view_matches_parallel_env(env_id: str, stress: dict[str, floa
     obs_p, _ = par.reset(seed=3)
     np.testing.assert_array_equal(obs_g, np.stack([obs_p[a] for a in par.possible_agents]))
     rng = np.random.default_rng(0)
+    gone = np.zeros(par.unwrapped.obs_dim, np.float32)  # the row of an agent that failed earlier
     for _ in range(5):
         act = rng.random((par.unwrapped.config.n_agents, 5)).astype(np.float32)
+        live = list(par.agents)
         obs_g, rew_g, term, trunc, _ = view.step(act)
-        obs_p, rew_p, _, _, _ = par.step(dict(zip(par.possible_agents, act, strict=True)))
-        np.testing.assert_array_equal(obs_g, np.stack([obs_p[a] for a in par.possible_agents]))
-        assert rew_g == rew_p["agent_0"]
-        assert term is False and trunc is False
+        obs_p, rew_p, terms, _, _ = par.step({a: act[int(a.split("_")[1])] for a in live})
+        np.testing.assert_array_equal(obs_g, np.stack([obs_p.get(a, gone) for a in par.possible_agents]))
+        assert rew_g == rew_p[live[0]]
+        assert term is (not par.agents) and trunc is False
+        if term:
+            break
 
 
 @pytest.mark.slow
@@ -74,7 +78,9 @@ def test_torchrl_wrapper(env_id: str, stress: dict[str, float]) -> None:
     from torchrl.envs.utils import check_env_specs
 
     torch.manual_seed(0)
-    env = PettingZooWrapper(spin_envs.make(env_id, **stress), use_mask=False)
+    # Agents that fail leave the env: TorchRL then masks them and ends the episode when all are gone.
+    dying = "attrition_rate" in stress
+    env = PettingZooWrapper(spin_envs.make(env_id, **stress), use_mask=dying, done_on_any=False if dying else None)
     check_env_specs(env, seed=0)
     rollout = env.rollout(8)
     n = 10
@@ -88,7 +94,11 @@ def test_torchrl_wrapper(env_id: str, stress: dict[str, float]) -> None:
 def test_supersuit_vector_env(env_id: str, stress: dict[str, float]) -> None:
     import supersuit as ss
 
-    vec = ss.pettingzoo_env_to_vec_env_v1(spin_envs.make(env_id, **stress))
+    env = spin_envs.make(env_id, **stress)
+    dying = "attrition_rate" in stress
+    if dying:  # SuperSuit's vector env needs a fixed agent set: failed agents stay as zero rows
+        env = ss.black_death_v3(env)
+    vec = ss.pettingzoo_env_to_vec_env_v1(env)
     vec = ss.concat_vec_envs_v1(vec, num_vec_envs=2, num_cpus=0, base_class="gymnasium")
     obs, _ = vec.reset(seed=0)
     assert obs.shape == (20, OBS_DIM[env_id])
@@ -96,7 +106,8 @@ def test_supersuit_vector_env(env_id: str, stress: dict[str, float]) -> None:
     for _ in range(4):
         obs, rewards, terms, truncs, _ = vec.step(rng.random((20, 5)).astype(np.float32))
         assert obs.shape == (20, OBS_DIM[env_id]) and rewards.shape == (20,)
-        assert not terms.any() and not truncs.any()
+        assert dying or not terms.any()
+        assert not truncs.any()
         assert np.isfinite(obs).all()
     vec.close()
 

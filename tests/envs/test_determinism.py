@@ -9,22 +9,25 @@ import spin_envs
 
 
 def run_episode(env_id: str, stress: dict[str, float], seed: int) -> dict[str, np.ndarray]:
-    """A full 120-step episode under actions drawn from a generator seeded like the env."""
+    """A full episode (``max_cycles`` steps, or until every agent failed) under actions drawn from
+    a generator seeded like the env; agents that left have zero rows and NaN rewards."""
     env = spin_envs.make(env_id, **stress)
     obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     agents = env.possible_agents
+    gone = np.zeros(env.unwrapped.obs_dim, np.float32)
     trace = {"obs": [np.stack([obs[a] for a in agents])], "rewards": [], "states": [env.state()], "positions": []}
     steps = 0
     while env.agents:
         actions = {a: rng.random(5).astype(np.float32) for a in env.agents}
-        obs, rewards, _, truncs, _ = env.step(actions)
-        trace["obs"].append(np.stack([obs[a] for a in agents]))
-        trace["rewards"].append([rewards[a] for a in agents])
+        obs, rewards, terms, truncs, _ = env.step(actions)
+        trace["obs"].append(np.stack([obs.get(a, gone) for a in agents]))
+        trace["rewards"].append([rewards.get(a, np.nan) for a in agents])
         trace["states"].append(env.state())
         trace["positions"].append(env.unwrapped.positions)
         steps += 1
-    assert steps == 120 and all(truncs.values())
+    finished = steps == env.unwrapped.max_cycles and all(truncs.values())
+    assert finished or (steps < env.unwrapped.max_cycles and all(terms.values()))
     return {k: np.asarray(v) for k, v in trace.items()}
 
 
@@ -41,7 +44,7 @@ def test_different_seed_different_episode(env_id: str, stress: dict[str, float])
     first = run_episode(env_id, stress, seed=11)
     other = run_episode(env_id, stress, seed=12)
     assert not np.array_equal(first["states"][0], other["states"][0])
-    assert not np.array_equal(first["obs"][-1], other["obs"][-1])
+    assert not np.array_equal(first["obs"][1], other["obs"][1])  # (the last may be all failed, all zeros)
 
 
 @pytest.mark.slow
