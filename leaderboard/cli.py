@@ -32,18 +32,20 @@ from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
-from leaderboard import cli_tools, figures, stats_report, swarm, tables  # noqa: E402
-from leaderboard._io import FolderInUse, atomic_write_text, folder_lock  # noqa: E402
+from leaderboard import cli_tools  # noqa: E402
 from leaderboard.cli_parser import OWN_MODULES, SUBCOMMANDS, build_parser  # noqa: E402
-from leaderboard.factories import is_third_party  # noqa: E402
-from leaderboard.parallel import SweepResult, run_sweep  # noqa: E402
-from leaderboard.presets import preset_config  # noqa: E402
-from leaderboard.site import write_manifest  # noqa: E402
-from leaderboard.starts import compare_with_recorded  # noqa: E402
-from leaderboard.store import ResultStore  # noqa: E402
-from leaderboard.sweeps import build_plan  # noqa: E402
-from leaderboard.table_files import format_markdown_table, summarize, write_table  # noqa: E402
-from leaderboard.tensor_bench import run_tensor_bench  # noqa: E402
+from leaderboard.evaluation.starts import compare_with_recorded  # noqa: E402
+from leaderboard.execution.parallel import SweepResult, run_sweep  # noqa: E402
+from leaderboard.reports import figures, stats_report, tables  # noqa: E402
+from leaderboard.reports.site import write_manifest  # noqa: E402
+from leaderboard.reports.table_files import format_markdown_table, summarize, write_table  # noqa: E402
+from leaderboard.sandbox.factories import is_third_party  # noqa: E402
+from leaderboard.storage.files import FolderInUse, atomic_write_text, folder_lock  # noqa: E402
+from leaderboard.storage.store import ResultStore  # noqa: E402
+from leaderboard.studies import swarm  # noqa: E402
+from leaderboard.studies.presets import preset_config  # noqa: E402
+from leaderboard.studies.sweeps import build_plan  # noqa: E402
+from leaderboard.studies.tensor_bench import run_tensor_bench  # noqa: E402
 
 EXIT_OK, EXIT_FAILED_CELLS, EXIT_USAGE, EXIT_NOTHING_WRITTEN, EXIT_IN_USE, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
 EXIT_CODES = {

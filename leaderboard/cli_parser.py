@@ -1,8 +1,8 @@
 """The ``spin-leaderboard`` argument parser: every subcommand, its flags and their help.
 
 The studies' own modules add their flags where they keep them (:mod:`leaderboard.cli_tools`
-for ``site``, ``latency`` and ``verify``; :mod:`leaderboard.ablation`,
-:mod:`leaderboard.budget_report` and :mod:`leaderboard.swarm`); :mod:`leaderboard.cli` runs
+for ``site``, ``latency`` and ``verify``; :mod:`leaderboard.studies.ablation`,
+:mod:`leaderboard.studies.budget_report` and :mod:`leaderboard.studies.swarm`); :mod:`leaderboard.cli` runs
 what was parsed.
 """
 
@@ -12,15 +12,16 @@ import argparse
 import os
 from pathlib import Path
 
-from leaderboard import ablation, budget_report, cli_tools, swarm
-from leaderboard.arena import arena_flags
+from leaderboard import cli_tools
 from leaderboard.argtypes import arg_type, nonneg_float, positive_float, positive_int
-from leaderboard.factories import validate_policy_name
-from leaderboard.parallel import DEFAULT_EPISODE_TIMEOUT
-from leaderboard.presets import FULL_SEEDS, PRESET_STUDIES, PRESETS
-from leaderboard.starts import load_starts
-from leaderboard.sweeps import COUPLINGS, DEFAULT_POLICIES, DEFAULTS, validate_scenario
-from leaderboard.tensor_bench import STATES
+from leaderboard.evaluation.arena import arena_flags
+from leaderboard.evaluation.starts import load_starts
+from leaderboard.execution.parallel import DEFAULT_EPISODE_TIMEOUT
+from leaderboard.sandbox.factories import validate_policy_name
+from leaderboard.studies import ablation, budget_report, swarm
+from leaderboard.studies.presets import FULL_SEEDS, PRESET_STUDIES, PRESETS
+from leaderboard.studies.sweeps import COUPLINGS, DEFAULT_POLICIES, DEFAULTS, validate_scenario
+from leaderboard.studies.tensor_bench import STATES
 
 SUBCOMMANDS = {
     "run": "Table 1: the three scenarios x the policies x 5 seeds at N = 10, T = 120, next to the paper's numbers",

@@ -12,13 +12,13 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from leaderboard.arena import arena_flags
 from leaderboard.argtypes import arg_type
-from leaderboard.factories import validate_policy_name
-from leaderboard.latency import DEFAULT_SCENARIOS, LatencyConfig, markdown, run_latency
-from leaderboard.site import build_site, write_manifest
-from leaderboard.sweeps import DEFAULT_POLICIES, DEFAULTS, validate_scenario
-from leaderboard.verify import VerifyConfig, run_verify, summary
+from leaderboard.evaluation.arena import arena_flags
+from leaderboard.reports.site import build_site, write_manifest
+from leaderboard.sandbox.factories import validate_policy_name
+from leaderboard.studies.latency import DEFAULT_SCENARIOS, LatencyConfig, markdown, run_latency
+from leaderboard.studies.sweeps import DEFAULT_POLICIES, DEFAULTS, validate_scenario
+from leaderboard.studies.verify import VerifyConfig, run_verify, summary
 
 __all__ = ["SUBCOMMANDS", "add_arguments", "main"]
 

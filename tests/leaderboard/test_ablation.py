@@ -7,9 +7,9 @@ import json
 
 import pytest
 
-from leaderboard import ablation
 from leaderboard.cli import main
 from leaderboard.stats import Interval
+from leaderboard.studies import ablation
 
 
 def test_plan_has_every_variant_once_per_cell_with_its_options() -> None:

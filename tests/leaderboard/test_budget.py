@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from leaderboard import budget
 from leaderboard.cli import main
-from leaderboard.sweeps import SweepConfig, build_plan
+from leaderboard.studies import budget
+from leaderboard.studies.sweeps import SweepConfig, build_plan
 from mappo_training.checkpoint import load_checkpoint, save_checkpoint
 
 SHIPPED = Path(__file__).resolve().parents[2] / "mappo_training" / "checkpoints"

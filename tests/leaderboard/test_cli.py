@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from leaderboard.cli import SUBCOMMANDS, build_parser, main
-from leaderboard.store import ResultStore
+from leaderboard.storage.store import ResultStore
 
 REPO = Path(__file__).resolve().parents[2]
 QUICK = ["--no-progress", "--steps", "12", "--seeds", "1"]

@@ -13,7 +13,6 @@ from pathlib import Path
 
 import pytest
 
-from leaderboard._io import folder_lock
 from leaderboard.cli import (
     EXIT_FAILED_CELLS,
     EXIT_IN_USE,
@@ -22,6 +21,7 @@ from leaderboard.cli import (
     _policy_path,
     main,
 )
+from leaderboard.storage.files import folder_lock
 
 REPO = Path(__file__).resolve().parents[2]
 QUICK = ["--scenarios", "tracking", "--seeds", "1", "--steps", "3", "--no-progress", "--no-figures", "--workers", "1"]

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import spin_envs
-from leaderboard import metrics as M
-from leaderboard.evaluate import (
+from leaderboard.evaluation import metrics as M
+from leaderboard.evaluation.evaluate import (
     EpisodeSpec,
     PolicyError,
     evaluate,

@@ -15,11 +15,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-from leaderboard.evaluate import EpisodeSpec, PolicyError, evaluate
-from leaderboard.factories import check_actions
-from leaderboard.parallel import run_sweep
-from leaderboard.store import ResultStore
-from leaderboard.view import EnvDescription, EnvStateHidden, PolicyEnvView
+from leaderboard.evaluation.evaluate import EpisodeSpec, PolicyError, evaluate
+from leaderboard.execution.parallel import run_sweep
+from leaderboard.sandbox.factories import check_actions
+from leaderboard.sandbox.view import EnvDescription, EnvStateHidden, PolicyEnvView
+from leaderboard.storage.store import ResultStore
 
 STEPS = 4
 

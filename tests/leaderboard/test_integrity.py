@@ -15,10 +15,10 @@ from typing import Any
 import pytest
 import torch
 
-from leaderboard.evaluate import EpisodeSpec
-from leaderboard.parallel import SweepResult, run_sweep
-from leaderboard.store import ResultStore
-from leaderboard.workers import WorkerPool
+from leaderboard.evaluation.evaluate import EpisodeSpec
+from leaderboard.execution.parallel import SweepResult, run_sweep
+from leaderboard.execution.workers import WorkerPool
+from leaderboard.storage.store import ResultStore
 from mappo_training.checkpoint import load_checkpoint, save_checkpoint
 from mappo_training.policy import shipped_checkpoint
 

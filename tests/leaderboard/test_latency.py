@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from leaderboard import latency
 from leaderboard.cli import main
+from leaderboard.studies import latency
 
 
 class _Holder:

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from leaderboard import metrics as m
+from leaderboard.evaluation import metrics as m
 
 GOLDEN = Path(__file__).resolve().parents[1] / "data" / "golden_prototype_n10.npz"
 

@@ -9,10 +9,10 @@ from typing import Any
 
 import pytest
 
-from leaderboard.evaluate import EpisodeSpec
-from leaderboard.parallel import run_sweep
-from leaderboard.store import ResultStore
-from leaderboard.sweeps import SweepConfig, build_plan
+from leaderboard.evaluation.evaluate import EpisodeSpec
+from leaderboard.execution.parallel import run_sweep
+from leaderboard.storage.store import ResultStore
+from leaderboard.studies.sweeps import SweepConfig, build_plan
 
 REPO = Path(__file__).resolve().parents[2]
 SPECS = build_plan(

@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from leaderboard import ablation, budget_report
 from leaderboard.cli import _config, build_parser
-from leaderboard.presets import FULL_SEEDS, PRESET_STUDIES, preset_config
-from leaderboard.sweeps import DEFAULTS, build_plan
+from leaderboard.studies import ablation, budget_report
+from leaderboard.studies.presets import FULL_SEEDS, PRESET_STUDIES, preset_config
+from leaderboard.studies.sweeps import DEFAULTS, build_plan
 
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "leaderboard.md"
 

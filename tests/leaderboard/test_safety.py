@@ -7,9 +7,10 @@ import itertools
 import numpy as np
 import pytest
 
-from leaderboard import figures, safety
-from leaderboard.evaluate import RECORD_METRICS, EpisodeSpec, record_problem, run_episode
-from leaderboard.tables import robustness_table, scaling_table, stress_cells, stress_table, table1
+from leaderboard.evaluation import safety
+from leaderboard.evaluation.evaluate import RECORD_METRICS, EpisodeSpec, record_problem, run_episode
+from leaderboard.reports import figures
+from leaderboard.reports.tables import robustness_table, scaling_table, stress_cells, stress_table, table1
 
 
 def naive(trajectory: np.ndarray, radius: float, side: float) -> dict[str, float]:

@@ -19,9 +19,9 @@ import pytest
 from playwright.sync_api import Page, sync_playwright
 
 from leaderboard.cli import main
-from leaderboard.site import STUDY_TITLES, build_site, detect_study
-from leaderboard.store import ResultStore
-from leaderboard.tables import label
+from leaderboard.reports.site import STUDY_TITLES, build_site, detect_study
+from leaderboard.reports.tables import label
+from leaderboard.storage.store import ResultStore
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = [

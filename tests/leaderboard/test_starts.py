@@ -11,11 +11,11 @@ import pytest
 
 import spin_envs
 from leaderboard.cli import main
-from leaderboard.evaluate import EpisodeSpec, rollout, run_episode
-from leaderboard.factories import build_policy
-from leaderboard.starts import PAPER, RecordedStart, StartSet, compare_with_recorded, load_starts
-from leaderboard.store import ResultStore, episode_key
-from leaderboard.sweeps import SweepConfig, build_plan
+from leaderboard.evaluation.evaluate import EpisodeSpec, rollout, run_episode
+from leaderboard.evaluation.starts import PAPER, RecordedStart, StartSet, compare_with_recorded, load_starts
+from leaderboard.sandbox.factories import build_policy
+from leaderboard.storage.store import ResultStore, episode_key
+from leaderboard.studies.sweeps import SweepConfig, build_plan
 
 GOLDEN = Path(__file__).resolve().parents[1] / "data" / "golden_prototype_n10.npz"
 SCENARIOS = ("tracking", "coverage", "multi_goal")
@@ -140,7 +140,7 @@ def test_a_plan_on_recorded_starts_checks_the_grid(paper: StartSet) -> None:
 
 
 def _write(path: Path, starts: StartSet, steps: int, **changes: np.ndarray | None) -> Path:
-    """A start file in the layout of leaderboard.starts from ``starts``, its paths cut to ``steps``."""
+    """A start file in the layout of leaderboard.evaluation.starts from ``starts``, its paths cut to ``steps``."""
     arrays: dict[str, Any] = {}
     for s in starts.starts:
         prefix = f"{s.scenario}_trial{s.trial}_"

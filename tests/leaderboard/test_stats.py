@@ -19,7 +19,8 @@ with warnings.catch_warnings():
     from rliable import library as rly
     from rliable import metrics as rly_metrics
 
-from leaderboard import stats, stats_report, tables
+from leaderboard import stats
+from leaderboard.reports import stats_report, tables
 
 
 def _iqm_of(scores: np.ndarray) -> np.ndarray:

@@ -10,11 +10,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from leaderboard import _io
-from leaderboard import store as store_module
-from leaderboard._io import atomic_write_text
-from leaderboard.store import CorruptRecordError, ResultStore, episode_key
-from leaderboard.table_files import format_csv_table, format_markdown_table, load_paper_table, summarize, write_table
+from leaderboard.reports.table_files import (
+    format_csv_table,
+    format_markdown_table,
+    load_paper_table,
+    summarize,
+    write_table,
+)
+from leaderboard.storage import files as _io
+from leaderboard.storage import store as store_module
+from leaderboard.storage.files import atomic_write_text
+from leaderboard.storage.store import CorruptRecordError, ResultStore, episode_key
 
 
 def record(seed: int = 0, **extra: object) -> dict:

@@ -9,14 +9,14 @@ from pathlib import Path
 
 import pytest
 
-from leaderboard import swarm
-from leaderboard.arena import arena_size_for, check_fits, paper_arena_size
 from leaderboard.cli import build_parser, main
-from leaderboard.evaluate import EpisodeSpec, run_episode
-from leaderboard.parallel import run_sweep, spec_key
-from leaderboard.store import ResultStore, episode_key
-from leaderboard.swarm_probe import Cell, Limits, Probes
-from leaderboard.sweeps import DEFAULTS, build_plan
+from leaderboard.evaluation.arena import arena_size_for, check_fits, paper_arena_size
+from leaderboard.evaluation.evaluate import EpisodeSpec, run_episode
+from leaderboard.execution.parallel import run_sweep, spec_key
+from leaderboard.storage.store import ResultStore, episode_key
+from leaderboard.studies import swarm
+from leaderboard.studies.swarm_probe import Cell, Limits, Probes
+from leaderboard.studies.sweeps import DEFAULTS, build_plan
 
 REPO = Path(__file__).resolve().parents[2]
 HELPERS = "tests.leaderboard.swarm_policies"
@@ -218,13 +218,13 @@ def test_the_schedule_gives_fewer_seeds_and_steps_at_the_largest_n() -> None:
 
 
 def swarm_report_columns() -> list[str]:
-    from leaderboard.swarm_report import COLUMNS
+    from leaderboard.reports.swarm_report import COLUMNS
 
     return list(COLUMNS)
 
 
 def test_out_of_memory_is_recognised_from_numpy_and_torch() -> None:
-    from leaderboard.swarm_probe import _memory_error
+    from leaderboard.studies.swarm_probe import _memory_error
 
     torch_oom = RuntimeError(
         "[enforce fail at alloc_cpu.cpp:127] DefaultCPUAllocator: can't allocate memory: you tried"

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 import spin_policies
-from leaderboard.sweeps import DEFAULTS, SweepConfig, build_plan, validate_scenario
+from leaderboard.studies.sweeps import DEFAULTS, SweepConfig, build_plan, validate_scenario
 
 
 def test_default_grids_are_the_papers() -> None:

@@ -13,8 +13,8 @@ from typing import Any
 
 import pytest
 
-from leaderboard.safety import SAFETY_METRICS
-from leaderboard.tables import (
+from leaderboard.evaluation.safety import SAFETY_METRICS
+from leaderboard.reports.tables import (
     diagnostics_table,
     robustness_table,
     scaling_table,
@@ -82,7 +82,7 @@ def test_table1_delta_and_std_columns_are_population_std() -> None:
         for metric, (mean, h) in TABLE1_SPREAD.items():
             assert row[f"{metric}_mean"] == pytest.approx(mean)
             assert row[f"{metric}_std"] == pytest.approx(h, rel=1e-12)
-        # The safety columns (leaderboard.safety) have a spread too.
+        # The safety columns (leaderboard.evaluation.safety) have a spread too.
         assert {k for k in row if k.endswith("_std")} == {f"{m}_std" for m in (*TABLE1_SPREAD, *SAFETY_METRICS)}
 
 

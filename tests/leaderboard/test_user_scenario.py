@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 
 from leaderboard.cli import main
-from leaderboard.scenarios import resolve, stress_columns
-from leaderboard.sweeps import SweepConfig, build_plan
+from leaderboard.evaluation.scenarios import resolve, stress_columns
+from leaderboard.studies.sweeps import SweepConfig, build_plan
 
 USER_DIR = Path(__file__).resolve().parents[1] / "envs"
 RING = "user_scenario:user/Ring-v0"

@@ -12,9 +12,9 @@ from typing import Any
 
 import pytest
 
-from leaderboard import verify
 from leaderboard.cli import main
-from leaderboard.store import ResultStore
+from leaderboard.storage.store import ResultStore
+from leaderboard.studies import verify
 
 HERE = Path(__file__).resolve().parent
 

@@ -15,7 +15,7 @@ from scipy.spatial import cKDTree
 
 import spin_envs
 import spin_policies
-from leaderboard import metrics as M
+from leaderboard.evaluation import metrics as M
 from spin_policies.apf import radial_pair_sum
 from spin_policies.auction import sparse_auction_assign
 from spin_policies.base import PolicyContext

@@ -1,0 +1,273 @@
+"""Turning a policy name into a policy, checking what it returns, and fingerprinting what it is.
+
+A third-party policy is any importable callable ``factory(env) -> policy`` whose result
+obeys the protocol of :class:`spin_policies.Policy` (``reset(seed)``, ``act(obs_dict)``,
+optionally ``behaviour_distribution()``). It is named on the command line as
+``package.module:factory`` (an attribute path such as ``module:Class.from_env`` works too).
+Naming it runs that module's code, with your permissions. Every factory, built-in or not,
+receives the observation-only :class:`~leaderboard.sandbox.view.PolicyEnvView` of the env, never
+the env itself.
+
+A fingerprint says what produced a record, so that a rerun reuses a record only while it
+still holds: ``spin-bench <version>`` for a built-in policy (plus the SHA-256 of the
+checkpoint file's bytes for MAPPO), ``source sha256:…`` over the module's source and that of
+the local modules it imports for a third-party one (:func:`module_fingerprint`).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib
+import importlib.util
+import json
+import sys
+import sysconfig
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import spin_policies
+from leaderboard.sandbox.view import EnvDescription, PolicyEnvView
+
+__all__ = [
+    "PolicyError",
+    "build_policy",
+    "check_actions",
+    "display_name",
+    "is_third_party",
+    "load_factory",
+    "module_fingerprint",
+    "policy_fingerprint",
+    "validate_policy_name",
+]
+
+#: How the paper (and the tables) name the built-in policies.
+DISPLAY_NAMES: dict[str, str] = {
+    "spin": "SPIN",
+    "apf": "APF",
+    "cbba": "CBBA",
+    "cbba_local": "CBBA-local",
+    "lloyd": "Lloyd",
+    "random": "Random",
+    "mappo": "MAPPO",
+}
+
+#: Tolerance on the action box: float32 rounding of a value in [0, 1] stays inside it.
+ACTION_TOL = 1e-6
+#: spin-bench's own packages: their code is covered by the package version, not by a source hash.
+OWN_PACKAGES = ("spin_envs", "spin_policies", "mappo_training", "leaderboard")
+
+
+class PolicyError(ValueError):
+    """A policy could not be built, or broke the protocol (for example, actions outside the space)."""
+
+
+def is_third_party(name: str) -> bool:
+    """Whether ``name`` is a ``module:factory`` reference rather than a built-in name."""
+    return ":" in name
+
+
+def display_name(name: str, coupling: str | None = None, variant: str | None = None) -> str:
+    """The table label of a policy: ``SPIN``, ``SPIN (interference)``, ``mypkg:make``…"""
+    label = DISPLAY_NAMES.get(name, name)
+    extras = [x for x in (coupling if coupling not in (None, "product") else None, variant) if x]
+    return f"{label} ({', '.join(extras)})" if extras else label
+
+
+def validate_policy_name(name: str) -> str:
+    """Accept a built-in name or a syntactically valid ``module:factory``.
+
+    Raises:
+        ValueError: naming the valid built-in policies.
+    """
+    if is_third_party(name):
+        module, _, attr = name.partition(":")
+        if not module or not attr or ":" in attr:
+            raise ValueError(f"policy {name!r} is invalid: a third-party policy is written 'module:factory'")
+        return name
+    if name not in spin_policies.POLICIES:
+        raise ValueError(
+            f"unknown policy {name!r}: expected one of {sorted(spin_policies.POLICIES)} or 'module:factory'"
+        )
+    return name
+
+
+def load_factory(name: str) -> Callable[[Any], Any]:
+    """Import the factory named ``module:attr[.attr…]`` (this runs the module's code).
+
+    Raises:
+        PolicyError: if the module or attribute cannot be imported, or is not callable.
+    """
+    module_name, _, attr_path = name.partition(":")
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except Exception as err:  # any import-time failure of user code is the user's to see
+        raise PolicyError(f"cannot import the module of policy {name!r}: {type(err).__name__}: {err}") from err
+    for part in attr_path.split("."):
+        if not hasattr(obj, part):
+            raise PolicyError(f"policy {name!r}: module {module_name!r} has no attribute {attr_path!r}")
+        obj = getattr(obj, part)
+    if not callable(obj):
+        raise PolicyError(f"policy {name!r}: {attr_path!r} is a {type(obj).__name__}, not a factory(env) -> policy")
+    return obj
+
+
+def check_protocol(policy: Any, who: str) -> Any:
+    """``policy`` if it has callable ``reset`` and ``act``."""
+    missing = [m for m in ("reset", "act") if not callable(getattr(policy, m, None))]
+    if missing:
+        raise PolicyError(f"policy {who!r} built a {type(policy).__name__} without {missing}: see spin_policies.Policy")
+    return policy
+
+
+def _view(env: Any) -> PolicyEnvView:
+    return env if isinstance(env, PolicyEnvView) else PolicyEnvView(EnvDescription.of(env))
+
+
+def build_policy(policy: str | Callable[[Any], Any], env: Any, options: Mapping[str, Any] | None = None) -> Any:
+    """Build a policy for ``env`` in this process, from the env's observation-only view.
+
+    Args:
+        policy: A built-in name, ``"module:factory"`` or a factory callable.
+        env: The env the policy will act in (or its :class:`PolicyEnvView`); the factory gets the view.
+        options: Config overrides (built-in policies only).
+
+    Raises:
+        PolicyError: if it cannot be imported or built, or does not obey the protocol.
+    """
+    options = dict(options or {})
+    view = _view(env)
+    if isinstance(policy, str) and not is_third_party(policy):
+        validate_policy_name(policy)
+        try:
+            return spin_policies.make(policy, view, **options)
+        except Exception as err:
+            raise PolicyError(f"cannot build policy {policy!r}: {type(err).__name__}: {err}") from err
+    if options:
+        raise PolicyError(f"options {sorted(options)} apply to built-in policies only, not to {policy!r}")
+    who = policy if isinstance(policy, str) else str(getattr(policy, "__qualname__", repr(policy)))
+    factory = load_factory(policy) if isinstance(policy, str) else policy
+    try:
+        built = factory(view)
+    except Exception as err:
+        raise PolicyError(f"policy factory {who!r} failed: {type(err).__name__}: {err}") from err
+    return check_protocol(built, who)
+
+
+def check_actions(actions: Any, agents: Sequence[str], who: str) -> NDArray[np.float64]:
+    """Validate a joint action dict against ``Box(0, 1, (5,))`` per agent; return ``(N, 5)`` float64.
+
+    Raises:
+        PolicyError: naming the agent whose action is not 5 finite real numbers in ``[0, 1]``.
+    """
+    if not isinstance(actions, Mapping):
+        raise PolicyError(f"policy {who!r} returned {type(actions).__name__}: expected a dict keyed by agent")
+    if set(actions) != set(agents):
+        missing = [a for a in agents if a not in actions][:5]
+        unknown = sorted(map(str, set(actions) - set(agents)))[:5]
+        raise PolicyError(f"policy {who!r} returned actions for the wrong agents: missing {missing}, unknown {unknown}")
+    try:  # the common case in one conversion; anything unusual goes through the per-agent checks below
+        fast = np.array([actions[a] for a in agents])
+    except (TypeError, ValueError):
+        fast = None
+    if fast is not None and fast.dtype.kind in "fiu" and fast.shape == (len(agents), 5):
+        fast = fast.astype(np.float64)
+        if np.isfinite(fast).all() and fast.min() >= -ACTION_TOL and fast.max() <= 1 + ACTION_TOL:
+            return fast
+    rows = []
+    for agent in agents:
+        try:
+            raw = np.asarray(actions[agent])
+            if np.iscomplexobj(raw):
+                raise TypeError("complex numbers are not actions")
+            row = np.asarray(raw, dtype=np.float64)
+        except (TypeError, ValueError) as err:  # ragged, complex, strings, objects
+            raise PolicyError(f"policy {who!r}: action of {agent} is not 5 real numbers ({err})") from None
+        if row.shape != (5,):
+            raise PolicyError(f"policy {who!r}: action of {agent} has shape {row.shape}, expected (5,)")
+        if not np.all(np.isfinite(row)) or row.min() < -ACTION_TOL or row.max() > 1 + ACTION_TOL:
+            raise PolicyError(
+                f"policy {who!r}: action of {agent} is {np.round(row, 4).tolist()}, outside the action space "
+                "Box(0, 1, (5,)) [hold, left, right, down, up]"
+            )
+        rows.append(row)
+    return np.stack(rows)
+
+
+# ----------------------------------------------------------------------------- fingerprints
+
+
+@functools.lru_cache(maxsize=1)
+def _package_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("spin-bench")
+    except PackageNotFoundError:
+        import spin_envs
+
+        return spin_envs.__version__
+
+
+@functools.lru_cache(maxsize=64)
+def _file_digest(path: str, size: int, mtime_ns: int) -> str:
+    # Keyed by size and mtime as well, so that a file rewritten during a sweep is read again.
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def file_digest(path: str | Path) -> str | None:
+    """SHA-256 of a file's bytes, or ``None`` if it cannot be read."""
+    try:
+        stat = Path(path).stat()
+        return _file_digest(str(path), stat.st_size, stat.st_mtime_ns)
+    except OSError:
+        return None
+
+
+def _mappo_checkpoint(scenario: str, options: Mapping[str, Any]) -> str | None:
+    """The checkpoint file MAPPO would load for ``scenario`` (without importing torch)."""
+    if options.get("checkpoint"):
+        return str(options["checkpoint"])
+    spec = importlib.util.find_spec("mappo_training")
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    return str(Path(next(iter(spec.submodule_search_locations))) / "checkpoints" / f"{scenario}.pt")
+
+
+def policy_fingerprint(name: str, scenario: str, options: Mapping[str, Any] | None = None) -> str:
+    """The fingerprint of a built-in policy: the package version, and MAPPO's checkpoint bytes."""
+    text = f"spin-bench {_package_version()}"
+    if name == "mappo":
+        path = _mappo_checkpoint(scenario, dict(options or {}))
+        digest = file_digest(path) if path else None
+        text += f"; checkpoint sha256:{digest[:16]}" if digest else "; checkpoint missing"
+    return text
+
+
+def _is_local_source(path: str) -> bool:
+    """Whether ``path`` is user code: outside the standard library, site-packages and spin-bench."""
+    resolved = Path(path).resolve()
+    roots = {sysconfig.get_paths()[k] for k in ("stdlib", "platstdlib", "purelib", "platlib")}
+    own = {str(Path(__file__).resolve().parents[2] / p) for p in OWN_PACKAGES}
+    return not any(resolved.is_relative_to(Path(r).resolve()) for r in roots | own)
+
+
+def module_fingerprint(module_name: str, imported: Iterable[str] = ()) -> str:
+    """``source sha256:…`` over a third-party module's file and the local modules it imported.
+
+    Args:
+        module_name: The policy's module (already imported).
+        imported: Names of the modules its import added to ``sys.modules``; those whose source
+            is local (not the standard library, an installed package or spin-bench) count too.
+    """
+    files: dict[str, str | None] = {}
+    for name in sorted({module_name, *imported}):
+        path = getattr(sys.modules.get(name), "__file__", None)
+        if path and (name == module_name or _is_local_source(path)):
+            files[name] = file_digest(path)
+    blob = json.dumps(files, sort_keys=True).encode()
+    return f"source sha256:{hashlib.sha256(blob).hexdigest()[:16]}"
