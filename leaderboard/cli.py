@@ -37,10 +37,10 @@ from leaderboard.cli_parser import OWN_MODULES, SUBCOMMANDS, build_parser  # noq
 from leaderboard.evaluation.starts import compare_with_recorded  # noqa: E402
 from leaderboard.execution.parallel import SweepResult, run_sweep  # noqa: E402
 from leaderboard.reports import figures, stats_report, tables  # noqa: E402
-from leaderboard.reports.site import write_manifest  # noqa: E402
 from leaderboard.reports.table_files import format_markdown_table, summarize, write_table  # noqa: E402
 from leaderboard.sandbox.factories import is_third_party  # noqa: E402
 from leaderboard.storage.files import FolderInUse, atomic_write_text, folder_lock  # noqa: E402
+from leaderboard.storage.manifest import write_manifest  # noqa: E402
 from leaderboard.storage.store import ResultStore  # noqa: E402
 from leaderboard.studies import swarm  # noqa: E402
 from leaderboard.studies.presets import preset_config  # noqa: E402

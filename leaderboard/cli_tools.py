@@ -14,8 +14,9 @@ from pathlib import Path
 
 from leaderboard.argtypes import arg_type
 from leaderboard.evaluation.arena import arena_flags
-from leaderboard.reports.site import build_site, write_manifest
+from leaderboard.reports.site import build_site
 from leaderboard.sandbox.factories import validate_policy_name
+from leaderboard.storage.manifest import write_manifest
 from leaderboard.studies.latency import DEFAULT_SCENARIOS, LatencyConfig, markdown, run_latency
 from leaderboard.studies.sweeps import DEFAULT_POLICIES, DEFAULTS, validate_scenario
 from leaderboard.studies.verify import VerifyConfig, run_verify, summary

@@ -52,16 +52,12 @@ _PALETTE = {
 _EXTRA = ["#8c564b", "#e377c2", "#bcbd22", "#17becf", "#aec7e8", "#ffbb78"]
 
 
-def _colours(labels: Sequence[str]) -> dict[str, str]:
+def method_colours(labels: Sequence[str]) -> dict[str, str]:
+    """The colour of each method label, the same as in every figure of the leaderboard."""
     out, spare = {}, iter(_EXTRA * 4)
     for name in labels:
         out[name] = _PALETTE.get(name) or next(spare)
     return out
-
-
-def method_colours(labels: Sequence[str]) -> dict[str, str]:
-    """The colour of each method label, the same as in every figure of the leaderboard."""
-    return _colours(labels)
 
 
 def _scenarios(records: Records) -> list[str]:
@@ -143,7 +139,7 @@ def _legend(fig: plt.Figure, axes: Any, ncol: int | None = None) -> float:
 def run_figure(records: Records, path: str | Path) -> Path:
     """Table 1 as bars: final task metric per method (± σ), the paper's value as a black diamond."""
     scenarios, methods = _scenarios(records), _methods(records)
-    colours = _colours(methods)
+    colours = method_colours(methods)
     paper = {(p["scenario"], p["method"]): p["final"] for p in load_paper_table("table1")}
     fig, axes = plt.subplots(1, len(scenarios), figsize=(4.6 * len(scenarios), 3.8), squeeze=False)
     for ax, scenario in zip(axes[0], scenarios, strict=True):
@@ -172,7 +168,7 @@ def run_figure(records: Records, path: str | Path) -> Path:
 def stress_figure(records: Records, path: str | Path) -> Path:
     """Table 2 as curves: final task metric vs N per method (± σ); the paper's values dashed."""
     scenarios, methods = _scenarios(records), _methods(records)
-    colours = _colours(methods)
+    colours = method_colours(methods)
     paper = load_paper_table("table2")
     fig, axes = plt.subplots(1, len(scenarios), figsize=(4.6 * len(scenarios), 3.8), squeeze=False)
     for ax, scenario in zip(axes[0], scenarios, strict=True):
@@ -201,7 +197,7 @@ def stress_figure(records: Records, path: str | Path) -> Path:
 def overlap_figure(records: Records, path: str | Path) -> Path:
     """Body-overlap events per episode against N, per method (mean ± σ over seeds; log scale where they span decades)."""
     scenarios, methods = _scenarios(records), _methods(records)
-    colours = _colours(methods)
+    colours = method_colours(methods)
     fig, axes = plt.subplots(1, len(scenarios), figsize=(4.6 * len(scenarios), 3.8), squeeze=False)
     for ax, scenario in zip(axes[0], scenarios, strict=True):
         for method, g in group_records([r for r in records if r["scenario"] == scenario], label).items():
@@ -236,7 +232,7 @@ def _level_curves(records: Records, scenario: str, axis: str, fixed: str) -> dic
 def noise_figure(records: Records, path: str | Path) -> Path:
     """Fig. 5: task degradation relative to each method's noise-free run (top) and entropy shift (bottom) vs σ."""
     scenarios, methods = _scenarios(records), _methods(records)
-    colours = _colours(methods)
+    colours = method_colours(methods)
     fig, axes = plt.subplots(2, len(scenarios), figsize=(4.8 * len(scenarios), 6.4), squeeze=False, sharex=True)
     for col, scenario in enumerate(scenarios):
         for method, (levels, finals, _, ents) in _level_curves(
@@ -269,7 +265,7 @@ def noise_figure(records: Records, path: str | Path) -> Path:
 def dropout_figure(records: Records, path: str | Path) -> Path:
     """Fig. 6: final task metric (± σ) vs retained bandwidth 1 − r."""
     scenarios, methods = _scenarios(records), _methods(records)
-    colours = _colours(methods)
+    colours = method_colours(methods)
     fig, axes = plt.subplots(1, len(scenarios), figsize=(4.8 * len(scenarios), 3.8), squeeze=False)
     for ax, scenario in zip(axes[0], scenarios, strict=True):
         for method, (levels, finals, stds, _) in _level_curves(
@@ -291,7 +287,7 @@ def dropout_figure(records: Records, path: str | Path) -> Path:
 def scaling_figure(records: Records, path: str | Path) -> Path:
     """Fig. 4: controller-step and full-loop runtime vs N (top), final task metrics vs N (bottom)."""
     scenarios, methods = _scenarios(records), _methods(records)
-    colours = _colours(methods)
+    colours = method_colours(methods)
     fig, axes = plt.subplots(2, 3, figsize=(14, 7.2), squeeze=False)
     timing = [
         ("controller_step_s", 1e3, "controller step (ms)"),
@@ -369,7 +365,7 @@ def diagnostics_figure(records: Records, scenario: str, path: str | Path) -> Pat
     over time; final positions of the first seed; improvement vs path length per episode."""
     sub = [r for r in records if r["scenario"] == scenario]
     methods = _methods(sub)
-    colours = _colours(methods)
+    colours = method_colours(methods)
     groups = group_records(sub, label)
     fig, axes = plt.subplots(2, 3, figsize=(14, 7.6))
     panels = [

@@ -10,7 +10,7 @@ of the folder, and links to its ``results.jsonl`` and CSVs, which are copied to
 ``SITE/data/<folder>/``.
 
 A folder says which study it holds in ``study.json`` (written by every subcommand; see
-:func:`write_manifest`); an older folder is recognised by its figures.
+:func:`leaderboard.storage.manifest.write_manifest`); an older folder is recognised by its figures.
 """
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ from __future__ import annotations
 import csv
 import datetime
 import html
-import json
 import math
 import shutil
 import warnings
@@ -33,11 +32,11 @@ import numpy as np
 from leaderboard.evaluation.scenarios import ordered_scenarios, scenario_label
 from leaderboard.reports import tables
 from leaderboard.storage.files import atomic_write_text
+from leaderboard.storage.manifest import MANIFEST, read_manifest
 from leaderboard.storage.store import ResultStore
 
-__all__ = ["MANIFEST", "STUDY_TITLES", "build_site", "detect_study", "read_manifest", "write_manifest"]
+__all__ = ["STUDY_TITLES", "build_site", "detect_study"]
 
-MANIFEST = "study.json"
 #: Section titles, in the order the sections appear.
 STUDY_TITLES: dict[str, str] = {
     "run": "Table 1: every scenario at N = 10",
@@ -74,22 +73,6 @@ _FIGURE_STUDY = {
 _IDENTITY = ("Scenario", "scenario", "method", "coupling", "variant", "label")
 _METHOD_COLUMNS = ("Method", "label", "method")
 _LINKED = (".jsonl", ".csv", ".md", ".json")
-
-
-def write_manifest(folder: str | Path, study: str, argv: Sequence[str], **extra: Any) -> Path:
-    """Write ``folder/study.json``: the study, the command line, the time and ``extra`` fields."""
-    when = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-    payload = {"study": study, "argv": ["spin-leaderboard", *argv], "written": when, **extra}
-    return atomic_write_text(Path(folder) / MANIFEST, json.dumps(payload, indent=1) + "\n")
-
-
-def read_manifest(folder: str | Path) -> dict[str, Any]:
-    """``folder/study.json`` as a dict (empty when missing or unreadable)."""
-    try:
-        data = json.loads((Path(folder) / MANIFEST).read_text())
-    except (OSError, ValueError):
-        return {}
-    return data if isinstance(data, dict) else {}
 
 
 def detect_study(folder: str | Path) -> str:

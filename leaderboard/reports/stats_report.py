@@ -24,7 +24,7 @@ import numpy as np
 
 from leaderboard.evaluation import metrics as M
 from leaderboard.evaluation.scenarios import metric_axis_label, ordered_scenarios, scenario_label
-from leaderboard.reports.figures import _colours  # the same colour per method as every other figure
+from leaderboard.reports.figures import method_colours  # the same colour per method as every other figure
 from leaderboard.reports.table_files import write_table
 from leaderboard.reports.tables import group_records, label
 from leaderboard.stats import CONFIDENCE, probability_of_improvement_tasks, score_distribution_tasks
@@ -167,7 +167,7 @@ def improvement_figure(rows: Rows, path: str | Path) -> Path:
 def profile_figure(rows: Rows, path: str | Path) -> Path:
     """One panel per scenario: the fraction of episodes better than τ, per method, with its band."""
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
-    colours = _colours(list(dict.fromkeys(r["method"] for r in rows)))
+    colours = method_colours(list(dict.fromkeys(r["method"] for r in rows)))
     fig, axes = _axes(max(len(scenarios), 1), 4.6, 3.6)
     for ax, scenario in zip(axes, scenarios, strict=False):
         for method, g in group_records([r for r in rows if r["scenario"] == scenario], lambda r: r["method"]).items():

@@ -29,7 +29,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from leaderboard.evaluation.scenarios import metric_axis_label, scenario_label  # noqa: E402
-from leaderboard.reports.figures import _colours  # noqa: E402  (the same colour per method as every figure)
+from leaderboard.reports.figures import method_colours  # noqa: E402  (the same colour per method as every figure)
 from leaderboard.reports.table_files import format_markdown_table, write_table  # noqa: E402
 from leaderboard.sandbox.factories import display_name  # noqa: E402
 from leaderboard.stats import iqm, iqm_interval  # noqa: E402
@@ -160,7 +160,7 @@ def figure(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
     """Controller CPU time per step (top) and per agent (bottom) against N, log-log, one column per scenario."""
     labels = list(dict.fromkeys(r["scenario"] for r in rows))
     methods = list(dict.fromkeys(r["method"] for r in rows))
-    colours = _colours(methods)
+    colours = method_colours(methods)
     fig, axes = plt.subplots(2, len(labels), figsize=(4.2 * len(labels), 7.0), squeeze=False, sharex=True)
     for col, scenario in enumerate(labels):
         top, bottom = axes[0, col], axes[1, col]

@@ -32,6 +32,7 @@ from typing import Any
 from leaderboard.evaluation.safety import SAFETY_COLUMNS, safety_cells
 from leaderboard.evaluation.scenarios import StressColumn, ordered_scenarios, scenario_label, stress_columns
 from leaderboard.evaluation.starts import PAPER
+from leaderboard.methods import method_entry
 from leaderboard.reports.study_tables import diagnostics_table, robustness_table, scaling_table, tensor_table
 from leaderboard.reports.table_cells import (
     IQM_COLUMN,
@@ -63,9 +64,8 @@ __all__ = [
 
 
 def _is_paper_config(r: Mapping[str, Any]) -> bool:
-    # A MAPPO row stays comparable with its own checkpoints; SPIN only with the paper's mapper.
-    variant = r.get("variant")
-    comparable = variant is None or (r["policy"] == "mappo" and variant.startswith("checkpoints="))
+    # A learned method's row stays comparable with its own checkpoints; SPIN only with the paper's mapper.
+    comparable = method_entry(r["policy"]).paper_comparable(r.get("variant"))
     return (
         r["steps"] == 120
         and not r.get("noise_sigma")

@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import spin_policies
+from leaderboard.methods import method_entry
 from leaderboard.sandbox.view import EnvDescription, PolicyEnvView
 
 __all__ = [
@@ -44,17 +45,6 @@ __all__ = [
     "policy_fingerprint",
     "validate_policy_name",
 ]
-
-#: How the paper (and the tables) name the built-in policies.
-DISPLAY_NAMES: dict[str, str] = {
-    "spin": "SPIN",
-    "apf": "APF",
-    "cbba": "CBBA",
-    "cbba_local": "CBBA-local",
-    "lloyd": "Lloyd",
-    "random": "Random",
-    "mappo": "MAPPO",
-}
 
 #: Tolerance on the action box: float32 rounding of a value in [0, 1] stays inside it.
 ACTION_TOL = 1e-6
@@ -73,7 +63,7 @@ def is_third_party(name: str) -> bool:
 
 def display_name(name: str, coupling: str | None = None, variant: str | None = None) -> str:
     """The table label of a policy: ``SPIN``, ``SPIN (interference)``, ``mypkg:make``…"""
-    label = DISPLAY_NAMES.get(name, name)
+    label = method_entry(name).label
     extras = [x for x in (coupling if coupling not in (None, "product") else None, variant) if x]
     return f"{label} ({', '.join(extras)})" if extras else label
 
@@ -228,21 +218,12 @@ def file_digest(path: str | Path) -> str | None:
         return None
 
 
-def _mappo_checkpoint(scenario: str, options: Mapping[str, Any]) -> str | None:
-    """The checkpoint file MAPPO would load for ``scenario`` (without importing torch)."""
-    if options.get("checkpoint"):
-        return str(options["checkpoint"])
-    spec = importlib.util.find_spec("mappo_training")
-    if spec is None or not spec.submodule_search_locations:
-        return None
-    return str(Path(next(iter(spec.submodule_search_locations))) / "checkpoints" / f"{scenario}.pt")
-
-
 def policy_fingerprint(name: str, scenario: str, options: Mapping[str, Any] | None = None) -> str:
-    """The fingerprint of a built-in policy: the package version, and MAPPO's checkpoint bytes."""
+    """The fingerprint of a built-in policy: the package version, and a learned policy's checkpoint bytes."""
     text = f"spin-bench {_package_version()}"
-    if name == "mappo":
-        path = _mappo_checkpoint(scenario, dict(options or {}))
+    entry = method_entry(name)
+    if entry.needs_checkpoint:
+        path = entry.checkpoint_path(scenario, dict(options or {}))
         digest = file_digest(path) if path else None
         text += f"; checkpoint sha256:{digest[:16]}" if digest else "; checkpoint missing"
     return text

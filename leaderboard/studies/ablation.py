@@ -27,10 +27,10 @@ from leaderboard.evaluation.arena import arena_flags, arena_size_for
 from leaderboard.evaluation.evaluate import EpisodeSpec
 from leaderboard.evaluation.scenarios import ordered_scenarios, resolve, scenario_label
 from leaderboard.execution.parallel import run_sweep
-from leaderboard.reports.site import write_manifest
 from leaderboard.reports.table_files import write_study_tables
 from leaderboard.stats import Interval, iqm_interval, versus
 from leaderboard.storage.files import folder_lock
+from leaderboard.storage.manifest import write_manifest
 from leaderboard.storage.store import ResultStore
 from leaderboard.studies.sweeps import ALL_SCENARIOS
 

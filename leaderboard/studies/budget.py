@@ -31,6 +31,7 @@ import numpy as np
 from leaderboard.evaluation import metrics as M
 from leaderboard.evaluation.evaluate import EpisodeSpec
 from leaderboard.evaluation.scenarios import ordered_scenarios, resolve, scenario_label
+from leaderboard.methods import TRAINER_METHOD, method_entry
 from leaderboard.reports.tables import label as method_label
 from leaderboard.sandbox.factories import validate_policy_name
 from leaderboard.stats import Interval, iqm_interval, versus
@@ -71,7 +72,7 @@ class Snapshot:
 
     label: str
     frames: int
-    policy: str = "mappo"
+    policy: str = TRAINER_METHOD
     checkpoint: str | None = None
     scenario: str | None = None
     n_agents: int | None = None
@@ -82,7 +83,7 @@ class Snapshot:
         if isinstance(self.frames, bool) or not isinstance(self.frames, int) or self.frames < 0:
             raise ValueError(f"frames={self.frames!r} is invalid: expected an integer >= 0")
         validate_policy_name(self.policy)
-        if (self.policy == "mappo") != (self.checkpoint is not None):
+        if method_entry(self.policy).needs_checkpoint != (self.checkpoint is not None):
             raise ValueError(
                 f"policy={self.policy!r} with checkpoint={self.checkpoint!r} is invalid: "
                 "a MAPPO snapshot needs its checkpoint file, a module:factory takes none"
@@ -151,7 +152,7 @@ def snapshots_from_folder(folder: str | Path, label: str = "MAPPO") -> list[Snap
         if key in seen:
             raise ValueError(f"--runs {folder}: {seen[key]} and {path} both hold {key[0]} at frames={key[1]}")
         seen[key] = path
-        out.append(Snapshot(label, int(frames), "mappo", str(path), key[0], int(payload["n_agents"])))
+        out.append(Snapshot(label, int(frames), TRAINER_METHOD, str(path), key[0], int(payload["n_agents"])))
     return out
 
 

@@ -21,11 +21,11 @@ from leaderboard.argtypes import arg_type, positive_float, positive_int
 from leaderboard.evaluation.scenarios import metric_axis_label, ordered_scenarios, resolve, scenario_label
 from leaderboard.execution.parallel import DEFAULT_EPISODE_TIMEOUT, run_sweep
 from leaderboard.reports.figures import method_colours
-from leaderboard.reports.site import write_manifest
 from leaderboard.reports.table_files import write_study_tables
 from leaderboard.sandbox.factories import validate_policy_name
 from leaderboard.stats import iqm_interval
 from leaderboard.storage.files import FolderInUse, folder_lock
+from leaderboard.storage.manifest import write_manifest
 from leaderboard.storage.store import ResultStore
 from leaderboard.studies.budget import (
     DEFAULT_REFERENCES,

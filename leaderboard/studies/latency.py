@@ -49,7 +49,7 @@ import spin_envs
 from leaderboard.evaluation.arena import arena_size_for
 from leaderboard.evaluation.evaluate import provenance
 from leaderboard.evaluation.scenarios import ordered_scenarios, scenario_label
-from leaderboard.reports.figures import _colours  # the same colour per method as every other figure
+from leaderboard.reports.figures import method_colours  # the same colour per method as every other figure
 from leaderboard.reports.table_files import format_markdown_table, write_table
 from leaderboard.sandbox.factories import build_policy, display_name, is_third_party
 from leaderboard.storage.files import atomic_write_text
@@ -346,7 +346,7 @@ def latency_figure(rows: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
     """Per scenario: p50 (bar or line) and p99 (whisker or dashed line) per method, and the memory."""
     scenarios = ordered_scenarios(r["scenario"] for r in rows)
     methods = list(dict.fromkeys(r["label"] for r in rows))
-    colours = _colours(methods)
+    colours = method_colours(methods)
     sizes = sorted({r["n_agents"] for r in rows})
     fig, axes = plt.subplots(2, len(scenarios), figsize=(5.0 * len(scenarios), 7.0), squeeze=False)
     for col, scenario in enumerate(scenarios):

@@ -39,12 +39,13 @@ from typing import Any
 from leaderboard.argtypes import arg_type, positive_float
 from leaderboard.evaluation.arena import arena_size_for, check_fits
 from leaderboard.execution.parallel import run_sweep
+from leaderboard.methods import policy_rows
 from leaderboard.reports import swarm_report
-from leaderboard.reports.site import write_manifest
 from leaderboard.storage.files import FolderInUse, folder_lock
+from leaderboard.storage.manifest import write_manifest
 from leaderboard.storage.store import ResultStore
 from leaderboard.studies.swarm_probe import Cell, Limits, Probes
-from leaderboard.studies.sweeps import ALL_SCENARIOS, _policy_rows, validate_scenario
+from leaderboard.studies.sweeps import ALL_SCENARIOS, validate_scenario
 
 __all__ = ["PRESET_POLICIES", "SCHEDULE", "Cell", "SwarmConfig", "add_arguments", "main", "plan_cells", "run_swarm"]
 
@@ -112,7 +113,7 @@ def plan_cells(cfg: SwarmConfig) -> list[Cell]:
         ValueError: for an unknown scenario, or a swarm that does not fit its arena.
     """
     flag = f"--arena-size {cfg.arena_size:g}" if cfg.arena_size is not None else f"--density {cfg.density}"
-    rows = [r for name in dict.fromkeys(cfg.policies) for r in _policy_rows(name, cfg.couplings, cfg.mapper)]
+    rows = policy_rows(cfg.policies, cfg.couplings, cfg.mapper)
     cells = []
     for scenario in (validate_scenario(s) for s in cfg.scenarios):
         for n in cfg.sizes:

@@ -22,10 +22,10 @@ from pathlib import Path
 from typing import Any
 
 from leaderboard.evaluation.evaluate import EpisodeSpec
+from leaderboard.methods import method_entry
 from leaderboard.sandbox.factories import build_policy, is_third_party, policy_fingerprint
 from leaderboard.sandbox.host import die_with_parent, mp_context
 from leaderboard.storage.store import ResultStore
-from leaderboard.studies.sweeps import _missing_mappo_checkpoint
 
 __all__ = ["PROBE_STEPS", "Cell", "Limits", "Probes"]
 
@@ -206,9 +206,9 @@ def _verdict(cell: Cell, limits: Limits, status: str, payload: Any, timeout: flo
 
 
 def _left_out(cell: Cell, limits: Limits) -> str | None:
-    """Why a default policy is left out of a cell without probing it (MAPPO's checkpoints)."""
-    if cell.policy == "mappo" and not limits.policies_explicit and not cell.policy_options:
-        return _missing_mappo_checkpoint(cell.scenario, cell.n_agents)
+    """Why a default policy is left out of a cell without probing it (a learned method's checkpoints)."""
+    if method_entry(cell.policy).needs_checkpoint and not limits.policies_explicit and not cell.policy_options:
+        return method_entry(cell.policy).missing_checkpoint(cell.scenario)
     return None
 
 

@@ -25,12 +25,9 @@ the set's trial indices and every episode replays its recorded start and target 
 
 from __future__ import annotations
 
-import importlib.util
 import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from importlib import resources
-from pathlib import Path
 from typing import Any
 
 import spin_envs
@@ -38,6 +35,7 @@ from leaderboard.evaluation.arena import arena_size_for, check_fits, default_are
 from leaderboard.evaluation.evaluate import EpisodeSpec
 from leaderboard.evaluation.scenarios import resolve
 from leaderboard.evaluation.starts import StartSet
+from leaderboard.methods import method_entry, policy_rows
 from leaderboard.sandbox.factories import build_policy, is_third_party, validate_policy_name
 
 __all__ = ["DEFAULTS", "DEFAULT_POLICIES", "Plan", "SweepConfig", "build_plan", "validate_scenario"]
@@ -120,56 +118,11 @@ def validate_scenario(name: str) -> str:
     return resolve(name).name
 
 
-def _policy_rows(name: str, couplings: Sequence[str], mapper: str) -> list[dict[str, Any]]:
-    """The rows of one policy: SPIN gives one per coupling mode."""
-    if name != "spin":
-        return [{"policy": name, "coupling": None, "variant": None, "policy_options": ()}]
-    variant = None if mapper == "paper" else f"mapper={mapper}"
-    options = (("mapper", mapper),) if mapper != "paper" else ()
-    return [
-        {
-            "policy": name,
-            "coupling": c,
-            "variant": variant,
-            "policy_options": tuple(sorted((("coupling", c),) + options)),
-        }
-        for c in couplings
-    ]
-
-
-def _missing_mappo_checkpoint(scenario: str, n_agents: int) -> str | None:
-    """Why no shipped MAPPO checkpoint can serve this cell, without importing torch (seconds).
-
-    The shipped policies run at any ``N`` (their parameters do not depend on it); outside the
-    swarm sizes they were validated on they still run, with :func:`mappo_range_note`.
-    """
-    if importlib.util.find_spec("mappo_training") is None:
-        return "mappo_training is not installed"
-    path = resources.files("mappo_training") / "checkpoints" / f"{scenario}.pt"
-    if not path.is_file():
-        return "no shipped checkpoint mappo_training/checkpoints/<scenario>.pt (train one with spin-mappo-train)"
-    return None
-
-
-def mappo_range_note(scenario: str, n_agents: int) -> str | None:
-    """A note when the shipped MAPPO checkpoint runs outside the swarm sizes it was validated on."""
-    if importlib.util.find_spec("mappo_training") is None:
-        return None
-    from mappo_training.config import SHIPPED_VALIDATED_N  # torch-free
-
-    low, high = SHIPPED_VALIDATED_N.get(scenario, (10, 10))
-    if low <= n_agents <= high:
-        return None
-    return (
-        f"the shipped checkpoint is validated on N = {low} … {high}, so its cells outside that range are unvouched for"
-    )
-
-
 def _probe(spec: EpisodeSpec, cache: dict[tuple[Any, ...], str | None]) -> str | None:
     """Why a default policy cannot run this cell (``None`` if it can), cached per configuration."""
     key = (spec.policy, spec.policy_options, spec.scenario, spec.n_agents, spec.arena())
-    if key not in cache and spec.policy == "mappo" and not spec.policy_options:
-        cache[key] = _missing_mappo_checkpoint(spec.scenario, spec.n_agents)
+    if key not in cache and method_entry(spec.policy).needs_checkpoint and not spec.policy_options:
+        cache[key] = method_entry(spec.policy).missing_checkpoint(spec.scenario)
     if key not in cache:
         try:
             env = replace(spec, noise_sigma=0.0, dropout_rate=0.0).make_env()
@@ -249,8 +202,8 @@ def build_plan(study: str, cfg: SweepConfig) -> Plan:
     plan = Plan(study, cfg)
     cache: dict[tuple[Any, ...], str | None] = {}
     left_out: dict[tuple[str, str | None, str], str] = {}
-    unvouched: dict[str, list[str]] = {}
-    rows = [row for name in dict.fromkeys(cfg.policies) for row in _policy_rows(name, cfg.couplings, cfg.mapper)]
+    unvouched: dict[tuple[str, str], list[str]] = {}
+    rows = policy_rows(cfg.policies, cfg.couplings, cfg.mapper)
     for scenario, n, row in itertools.product(scenarios, cfg.n_agents, rows):
         for sigma, rate in _stress_levels(study, cfg):
             for seed in cfg.seeds:
@@ -268,20 +221,18 @@ def build_plan(study: str, cfg: SweepConfig) -> Plan:
                     start=None if cfg.starts is None else cfg.starts.get(scenario, int(seed)),
                     arena_size=arenas[(scenario, int(n))],
                 )
-                if spec.policy == "mappo" and cfg.mappo_checkpoints:
-                    path = str(Path(cfg.mappo_checkpoints) / f"{scenario}.pt")
-                    spec = replace(
-                        spec, variant=f"checkpoints={cfg.mappo_checkpoints}", policy_options=(("checkpoint", path),)
-                    )
+                entry = method_entry(spec.policy)
+                if entry.needs_checkpoint and cfg.mappo_checkpoints:
+                    variant, options = entry.checkpoint_folder_row(scenario, cfg.mappo_checkpoints)
+                    spec = replace(spec, variant=variant, policy_options=options)
                 if not cfg.policies_explicit and not is_third_party(spec.policy):
                     reason = _probe(spec, cache)
                     if reason is not None:
                         left_out.setdefault((spec.policy, spec.coupling, f"{scenario} N={n}"), reason)
                         continue
-                if spec.policy == "mappo" and not spec.policy_options:
-                    outside = mappo_range_note(scenario, int(n))
-                    if outside is not None:
-                        unvouched.setdefault(outside, []).append(f"{scenario} N={n}")
+                outside = None if spec.policy_options else entry.range_note(scenario, int(n))
+                if outside is not None:
+                    unvouched.setdefault((spec.policy, outside), []).append(f"{scenario} N={n}")
                 plan.specs.append(spec)
     by_policy: dict[str, dict[str, list[str]]] = {}
     for (policy, _, cell), reason in left_out.items():
@@ -294,8 +245,9 @@ def build_plan(study: str, cfg: SweepConfig) -> Plan:
             details = "; ".join(f"{reason} [{', '.join(c)}]" for reason, c in reasons.items())
         where = "all cells" if cells == len(scenarios) * len(cfg.n_agents) else f"{cells} cells"
         plan.notes.append(f"note: policy {policy!r} left out ({where}): {details}")
-    for reason, unvouched_cells in unvouched.items():
+    for (policy, reason), unvouched_cells in unvouched.items():
         plan.notes.append(
-            f"note: policy 'mappo' runs outside its validated range: {reason} [{', '.join(dict.fromkeys(unvouched_cells))}]"
+            f"note: policy {policy!r} runs outside its validated range: {reason} "
+            f"[{', '.join(dict.fromkeys(unvouched_cells))}]"
         )
     return plan
