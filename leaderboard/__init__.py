@@ -9,23 +9,27 @@ layers whose imports run one way (docs/architecture.md)::
 
 with :mod:`leaderboard.stats`, :mod:`leaderboard.methods` and :mod:`leaderboard.argtypes`
 below them all.
+
+The names are loaded on first use, so that importing the package (as ``spin-leaderboard``
+does before it chooses its thread settings) imports nothing else.
 """
 
 from __future__ import annotations
 
-# ``leaderboard.evaluate`` is the function; ``from leaderboard.evaluate import …`` still finds
-# the module, which this import has put in sys.modules.
-from leaderboard.evaluate import (
-    RECORD_METRICS,
-    EpisodeSpec,
-    PolicyError,
-    evaluate,
-    provenance,
-    record_problem,
-    rollout,
-    run_episode,
-    score,
-)
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from leaderboard.evaluate import (
+        RECORD_METRICS,
+        EpisodeSpec,
+        PolicyError,
+        provenance,
+        record_problem,
+        rollout,
+        run_episode,
+        score,
+    )
 
 __all__ = [
     "RECORD_METRICS",
@@ -38,3 +42,11 @@ __all__ = [
     "run_episode",
     "score",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    # ``leaderboard.evaluate`` is the module, which is callable as its ``evaluate`` function.
+    if name in __all__:
+        module = importlib.import_module("leaderboard.evaluate")
+        return module if name == "evaluate" else getattr(module, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

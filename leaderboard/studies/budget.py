@@ -20,7 +20,10 @@ is how the table and the figure find its curve and its frames again.
 
 from __future__ import annotations
 
+import itertools
 import re
+import sys
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,26 +33,37 @@ import numpy as np
 
 from leaderboard.evaluation import metrics as M
 from leaderboard.evaluation.evaluate import EpisodeSpec
-from leaderboard.evaluation.scenarios import ordered_scenarios, resolve, scenario_label
+from leaderboard.evaluation.scenarios import metric_axis_label, ordered_scenarios, resolve, scenario_label
+from leaderboard.execution.parallel import run_sweep
 from leaderboard.methods import TRAINER_METHOD, method_entry
+from leaderboard.reports.figures import method_colours
+from leaderboard.reports.table_files import write_study_tables
 from leaderboard.reports.tables import label as method_label
 from leaderboard.sandbox.factories import validate_policy_name
 from leaderboard.stats import Interval, iqm_interval, versus
+from leaderboard.storage.manifest import write_manifest
+from leaderboard.storage.store import ResultStore
+from leaderboard.studies.base import EXIT_FAILED_CELLS, EXIT_NOTHING_WRITTEN, EXIT_OK, RunOptions
 from leaderboard.studies.sweeps import ALL_SCENARIOS, SweepConfig, build_plan
 
 __all__ = [
     "DEFAULT_REFERENCES",
+    "PRESET_SEEDS",
     "BudgetConfig",
     "Snapshot",
     "budget_cells",
+    "budget_figure",
     "budget_plan",
     "budget_table",
     "parse_snapshot",
+    "run_budget",
     "snapshots_from_folder",
 ]
 
 #: The hand-written controllers drawn as reference lines.
 DEFAULT_REFERENCES: tuple[str, ...] = ("spin", "apf", "cbba", "lloyd")
+#: ``--preset``: seeds per point. ``default`` is the leaderboard's five; ``full`` 30.
+PRESET_SEEDS: Mapping[str, int] = {"quick": 2, "default": 5, "full": 30}
 #: Where ``spin-mappo-train --snapshots K`` puts its snapshots inside the run folder.
 SNAPSHOT_DIR = "snapshots"
 #: The training state of a run folder, which is not a snapshot.
@@ -298,3 +312,95 @@ def budget_table(records: Sequence[Mapping[str, Any]]) -> tuple[list[dict], list
             )
     columns = ["Scenario", "Method", "Frames", "Seeds", "Final IQM [95% CI]", "better than", "worse than"]
     return md, csv, columns
+
+
+def budget_figure(records: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
+    """One panel per scenario: each curve's IQM and 95% band against training frames, each reference as a line.
+
+    Args:
+        records: The budget study's records.
+        path: Destination PNG.
+
+    Returns:
+        ``path``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cells = budget_cells(records)
+    scenarios = ordered_scenarios(set(cells.curves) | set(cells.references))
+    names = list(dict.fromkeys(itertools.chain.from_iterable(cells.curves.get(s, {}) for s in scenarios)))
+    refs = list(dict.fromkeys(itertools.chain.from_iterable(cells.references.get(s, {}) for s in scenarios)))
+    colours = method_colours(names + refs)
+    fig, axes = plt.subplots(1, len(scenarios), figsize=(4.4 * len(scenarios), 3.6), squeeze=False)
+    for ax, scenario in zip(axes[0], scenarios, strict=True):
+        span: list[float] = []
+        for name, curve in cells.curves.get(scenario, {}).items():
+            frames = sorted(curve)
+            est = [iqm_interval(curve[f]) for f in frames]
+            colour = colours[name]
+            ax.plot(frames, [e.point for e in est], "o-", color=colour, ms=4, label=f"{name} (IQM, 95% CI)")
+            ax.fill_between(frames, [e.low for e in est], [e.high for e in est], color=colour, alpha=0.2, lw=0)
+            span += frames
+        lo, hi = (min(span), max(span)) if span else (0.0, 1.0)
+        for name, scores in cells.references.get(scenario, {}).items():
+            line = iqm_interval(scores)
+            ax.axhline(line.point, color=colours[name], lw=1.2, ls="--", label=name)
+            ax.axhspan(line.low, line.high, color=colours[name], alpha=0.1, lw=0)
+        ax.set_xlim(lo - 0.03 * (hi - lo or 1.0), hi + 0.03 * (hi - lo or 1.0))
+        ax.set_title(scenario_label(scenario), fontsize=10)
+        ax.set_xlabel("training frames", fontsize=9)
+        ax.set_ylabel(f"final {metric_axis_label(scenario)}", fontsize=9)
+        ax.ticklabel_format(axis="x", style="sci", scilimits=(3, 3))
+        ax.tick_params(labelsize=8)
+    handles: dict[str, Any] = {}
+    for ax in axes[0]:
+        for handle, text in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(text, handle)
+    ncol = min(len(handles), 3 * len(scenarios))
+    rows = -(-len(handles) // max(ncol, 1))
+    fig.legend(handles.values(), handles.keys(), loc="lower center", ncol=ncol, fontsize=8)
+    fig.tight_layout(rect=(0, 0.02 + 0.055 * rows, 1, 1))
+    out = Path(path)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def run_budget(cfg: BudgetConfig, out: Path, argv: Sequence[str], options: RunOptions) -> int:
+    """Score every snapshot and reference of ``cfg`` into ``out`` (its lock held); an exit status.
+
+    Writes ``results.jsonl`` (resumable like every study), ``errors.jsonl`` (appended),
+    ``table.md``, ``table.csv``, ``budget.png`` and ``study.json`` (``argv``: the command line).
+    """
+    start = time.perf_counter()
+    result = run_sweep(
+        budget_plan(cfg),
+        ResultStore(out / "results.jsonl"),
+        workers=options.workers,
+        progress=options.progress,
+        desc="budget",
+        episode_timeout=options.episode_timeout,
+    )
+    errors = ResultStore(out / "errors.jsonl")
+    when = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    for failure in result.failures:
+        errors.append({**failure.spec.key_fields(), "error": failure.message, "time": when})
+        print(f"error: {failure.spec.scenario} {failure.spec.variant or failure.spec.policy}: {failure.message}",
+              file=sys.stderr)  # fmt: skip
+    if not result.records:
+        print("no episodes to tabulate: no table was written", file=sys.stderr)
+        return EXIT_NOTHING_WRITTEN
+    text = write_study_tables(out, *budget_table(result.records))
+    written = ["table.md", "table.csv"]
+    if options.figures:
+        written.append(budget_figure(result.records, out / "budget.png").name)
+    write_manifest(out, "budget", argv, wall_s=round(time.perf_counter() - start, 1))
+    print(text)
+    print(
+        f"\n{len(result.records)} episodes ({result.reused} from an earlier run, {len(result.failures)} failed) in "
+        f"{time.perf_counter() - start:.1f} s; records in {out}/results.jsonl; wrote {', '.join(written)}"
+    )
+    return EXIT_FAILED_CELLS if result.failures else EXIT_OK

@@ -28,26 +28,20 @@ reported as CPU time too because wall time on a shared machine measures the othe
 
 from __future__ import annotations
 
-import argparse
 import sys
-import time
-from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from leaderboard.argtypes import arg_type, positive_float
 from leaderboard.evaluation.arena import arena_size_for, check_fits
 from leaderboard.execution.parallel import run_sweep
 from leaderboard.methods import policy_rows
 from leaderboard.reports import swarm_report
-from leaderboard.storage.files import FolderInUse, folder_lock
-from leaderboard.storage.manifest import write_manifest
 from leaderboard.storage.store import ResultStore
 from leaderboard.studies.swarm_probe import Cell, Limits, Probes
 from leaderboard.studies.sweeps import ALL_SCENARIOS, validate_scenario
 
-__all__ = ["PRESET_POLICIES", "SCHEDULE", "Cell", "SwarmConfig", "add_arguments", "main", "plan_cells", "run_swarm"]
+__all__ = ["PRESET_POLICIES", "SCHEDULE", "Cell", "SwarmConfig", "plan_cells", "run_swarm"]
 
 #: Swarm sizes of the preset.
 PRESET_SIZES: tuple[int, ...] = (10, 100, 1_000, 10_000)
@@ -189,104 +183,3 @@ def run_swarm(
     if figures:
         swarm_report.figure(rows, out / "swarm_scaling.png")
     return rows, len(result.failures)
-
-
-# ----------------------------------------------------------------------------- the CLI
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The preset's flags, on the ``scaling`` subcommand's parser."""
-    g = p.add_argument_group("the swarm-scale preset (docs/leaderboard.md)")
-    g.add_argument(
-        "--preset",
-        choices=("default", "full", "swarm"),
-        help="default: the paper's grid; full: the same grid with 30 seeds (docs/leaderboard.md); "
-        "swarm: N = 10, 100, 1,000, 10,000 at the paper's density (--density paper), every method, seeds and "
-        "steps per N (5 x 120, 5 x 120, 3 x 60, 3 x 10; --seeds/--steps set one value for all), into results/swarm",
-    )
-    g.add_argument(
-        "--step-limit",
-        type=arg_type(positive_float),
-        default=DEFAULT_STEP_LIMIT,
-        metavar="SECONDS",
-        help=f"with --preset: skip a cell whose controller step takes more CPU time in its probe "
-        f"(default: {DEFAULT_STEP_LIMIT:g})",
-    )
-    g.add_argument(
-        "--cell-limit",
-        type=arg_type(positive_float),
-        default=DEFAULT_CELL_LIMIT,
-        metavar="SECONDS",
-        help="with --preset: skip a cell whose episodes would take more controller CPU time, seeds x steps x "
-        f"its probe's step (default: {DEFAULT_CELL_LIMIT:g})",
-    )
-    g.add_argument(
-        "--memory-limit",
-        type=arg_type(positive_float),
-        default=DEFAULT_MEMORY_LIMIT_GIB,
-        metavar="GIB",
-        help=f"with --preset: skip a cell whose probe needs more memory (default: {DEFAULT_MEMORY_LIMIT_GIB:g})",
-    )
-
-
-def config_from_args(args: argparse.Namespace) -> SwarmConfig:
-    """The preset's config from the ``scaling`` flags.
-
-    Raises:
-        ValueError: for a flag the preset does not take (``--starts``, stress levels, ``--mappo-checkpoints``).
-    """
-    for flag, value in (("--starts", args.starts), ("--noise", args.noise), ("--dropout", args.dropout)):
-        if value not in (None, [], [0.0]):
-            raise ValueError(f"{flag} is invalid with --preset swarm: the preset runs seeded starts without stress")
-    if args.mappo_checkpoints:
-        raise ValueError("--mappo-checkpoints is invalid with --preset swarm: name mappo in --policies instead")
-    base = SwarmConfig()
-    schedule = tuple((n, args.seeds or s, args.steps or t) for n, s, t in base.schedule)
-    policies = tuple(dict.fromkeys(tuple(args.policies or PRESET_POLICIES) + tuple(args.policy)))
-    return SwarmConfig(
-        scenarios=tuple(args.scenarios or ALL_SCENARIOS),
-        policies=policies,
-        policies_explicit=bool(args.policies),
-        sizes=tuple(args.n or PRESET_SIZES),
-        schedule=schedule,
-        first_seed=args.first_seed,
-        density=args.density or "paper",
-        arena_size=args.arena_size,
-        couplings=tuple(args.coupling or ("product",)),
-        mapper=args.mapper,
-        step_limit=args.step_limit,
-        memory_limit_gib=args.memory_limit,
-        cell_limit=args.cell_limit,
-    )
-
-
-def main(args: argparse.Namespace, argv: Sequence[str]) -> int:
-    """Run ``scaling --preset swarm``; an exit status of :data:`leaderboard.cli.EXIT_CODES`."""
-    start = time.perf_counter()
-    try:
-        cfg = config_from_args(args)
-        plan_cells(cfg)  # bad arguments fail before anything is written
-    except ValueError as err:
-        print(f"spin-leaderboard: error: {err}", file=sys.stderr)
-        return 2
-    out = args.out or Path("results") / "swarm"
-    try:
-        with folder_lock(out):
-            rows, failed = run_swarm(
-                cfg, out, workers=args.workers, backend=args.backend, address=args.address,
-                episode_timeout=args.episode_timeout, progress=not args.no_progress, figures=not args.no_figures,
-            )  # fmt: skip
-            write_manifest(out, "scaling", argv, preset="swarm", wall_s=round(time.perf_counter() - start, 1))
-    except FolderInUse as err:
-        print(f"spin-leaderboard: error: --out {err}", file=sys.stderr)
-        return 4
-    except KeyboardInterrupt:
-        print(f"\nspin-leaderboard: interrupted; a rerun of the same command resumes from {out}", file=sys.stderr)
-        return 130
-    print(swarm_report.markdown(rows), end="")
-    print(
-        f"\n{len(rows)} cells ({sum(r['status'] != 'ok' for r in rows)} skipped or failed, {failed} failed episodes) "
-        f"in {time.perf_counter() - start:.0f} s; wrote {out}/table.md, table.csv, probes.jsonl, results.jsonl"
-        + ("" if args.no_figures else ", swarm_scaling.png")
-    )
-    return 1 if failed else 0

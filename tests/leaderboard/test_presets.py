@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from leaderboard.cli import _config, build_parser
-from leaderboard.studies import ablation, budget_report
+from leaderboard.cli import build_parser, sweep_config
+from leaderboard.studies import ablation, budget
 from leaderboard.studies.presets import FULL_SEEDS, PRESET_STUDIES, preset_config
 from leaderboard.studies.sweeps import DEFAULTS, build_plan
 
@@ -33,11 +33,11 @@ def _number(text: str) -> int:
 
 @pytest.mark.parametrize("study", PRESET_STUDIES)
 def test_full_preset_is_the_default_grid_with_more_seeds(study: str) -> None:
-    cfg = _config(build_parser().parse_args([study, "--preset", "full"]))
+    cfg = sweep_config(build_parser().parse_args([study, "--preset", "full"]))
     assert cfg.seeds == tuple(range(FULL_SEEDS[study])) and len(cfg.seeds) >= 30
     default = DEFAULTS[study]
     assert replace(cfg, seeds=default.seeds, policies_explicit=False) == default
-    assert _config(build_parser().parse_args([study])) == replace(default, policies_explicit=False)
+    assert sweep_config(build_parser().parse_args([study])) == replace(default, policies_explicit=False)
 
 
 @pytest.mark.parametrize("study", PRESET_STUDIES)
@@ -56,13 +56,13 @@ def test_documented_ablation_and_budget_presets() -> None:
     assert _number(rows["ablation"]["seeds"]) == len(full.seeds) == 30
     assert len(ablation.ablation_plan(full)) == _number(rows["ablation"]["episodes"])
     assert "spin-leaderboard ablation --preset full" in rows["ablation"]["command"]
-    assert _number(rows["budget"]["seeds"]) == budget_report.PRESET_SEEDS["full"] == 30
+    assert _number(rows["budget"]["seeds"]) == budget.PRESET_SEEDS["full"] == 30
 
 
 def test_flags_apply_on_top_of_the_preset() -> None:
-    cfg = _config(build_parser().parse_args(["stress", "--preset", "full", "--seeds", "4", "--n", "25"]))
+    cfg = sweep_config(build_parser().parse_args(["stress", "--preset", "full", "--seeds", "4", "--n", "25"]))
     assert (cfg.seeds, cfg.n_agents) == ((0, 1, 2, 3), (25,))
-    cfg = _config(build_parser().parse_args(["robustness", "--preset", "full", "--first-seed", "100"]))
+    cfg = sweep_config(build_parser().parse_args(["robustness", "--preset", "full", "--first-seed", "100"]))
     assert cfg.seeds == tuple(range(100, 130))
 
 
