@@ -52,8 +52,8 @@ from torchrl.envs import EnvBase
 import spin_envs
 from mappo_training.config import COVERAGE_CREDITS
 from spin_envs.env import SwarmEnv
+from spin_envs.lloyd import voronoi_centroids
 from spin_envs.world import BatchedWorld
-from spin_policies.lloyd import voronoi_centroids
 
 
 def credit_rewards_batch(

@@ -3,9 +3,10 @@
 Each evaluation seed ``s`` resets one env copy with ``reset_arrays(seed=s)`` and runs
 ``max_cycles`` (120) steps with the actor's mean action. The scores come from the
 env's ground truth: the scenario's task metric (``task_metric()``) at the first and last
-step and the Lloyd coverage cost of :func:`lloyd_cost` (beyond the paper; see
-docs/leaderboard.md). This is a trainer-side check; the leaderboard's common evaluator scores the shipped policies
-through :class:`mappo_training.policy.MappoPolicy`.
+step and the Lloyd coverage cost (:func:`spin_envs.lloyd.lloyd_cost`, on the lattice the
+leaderboard measures it on; beyond the paper, see docs/leaderboard.md). This is a
+trainer-side check; the leaderboard's common evaluator scores the shipped policies through
+:class:`mappo_training.policy.MappoPolicy`.
 """
 
 from __future__ import annotations
@@ -16,27 +17,11 @@ from typing import Any
 import numpy as np
 import torch
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 import spin_envs
-from spin_envs.scenarios.base import arena_lattice
+from spin_envs.lloyd import LLOYD_LATTICE, lloyd_cost
 
-#: Lattice points per axis for :func:`lloyd_cost` (the 32×32 lattice of the Voronoi metric).
-LLOYD_LATTICE = 32
-
-
-def lloyd_cost(positions: NDArray[np.floating], arena_size: float, lattice: int = LLOYD_LATTICE) -> float:
-    """Lloyd coverage cost ``H``: mean over a ``lattice × lattice`` grid of arena points of the
-    squared distance to the nearest agent.
-
-    Args:
-        positions: ``(N, 2)`` agent positions.
-        arena_size: Arena side ``L``; the grid is ``linspace(0, L, lattice)`` per axis.
-        lattice: Grid points per axis.
-    """
-    points = arena_lattice(arena_size, lattice)
-    dist, _ = cKDTree(np.asarray(positions, dtype=np.float64)).query(points, k=1)
-    return float(np.mean(dist**2))
+__all__ = ["LLOYD_LATTICE", "lloyd_cost", "run_episodes"]
 
 
 def run_episodes(

@@ -48,9 +48,8 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
+from spin_envs.lloyd import centroids_of_cells, voronoi_centroids
 from spin_policies import swarm_kernels
 from spin_policies.base import (
     BasePolicy,
@@ -132,42 +131,6 @@ def lattice_points(arena_size: float, lattice: int) -> FloatArray:
 def _grid(axis: FloatArray) -> FloatArray:
     """The points ``axis × axis`` ``(G², 2)``, point ``ix·G + iy``."""
     return np.stack(np.meshgrid(axis, axis, indexing="ij"), axis=-1).reshape(-1, 2)
-
-
-def voronoi_centroids(positions: FloatArray, points: FloatArray, log_density: FloatArray | None = None) -> FloatArray:
-    """Density-weighted centroids of the Voronoi cells, sampled on ``points``.
-
-    Args:
-        positions: ``(N, 2)`` agent positions (the generators).
-        points: ``(Q, 2)`` sample points of the region (the arena clips the cells).
-        log_density: ``(Q,)`` log-density at the points; ``None`` is uniform.
-
-    Returns:
-        centroids: ``(N, 2)``; an agent whose cell holds no point keeps its position.
-    """
-    _, owner = cKDTree(positions).query(points, k=1)
-    return centroids_of_cells(positions, points, np.asarray(owner, dtype=np.intp), log_density)
-
-
-def centroids_of_cells(
-    positions: FloatArray, points: FloatArray, owner: NDArray[np.intp], log_density: FloatArray | None = None
-) -> FloatArray:
-    """:func:`voronoi_centroids` from the nearest agent ``owner`` ``(Q,)`` of every point."""
-    n = len(positions)
-    if log_density is None:
-        w = np.ones(len(points))
-    else:
-        # Normalise per cell so that cells where the density underflows keep a centroid.
-        cell_max = np.full(n, -np.inf)
-        np.maximum.at(cell_max, owner, log_density)
-        w = np.exp(log_density - cell_max[owner])
-    mass = np.bincount(owner, w, n)
-    sx = np.bincount(owner, w * points[:, 0], n)
-    sy = np.bincount(owner, w * points[:, 1], n)
-    has = mass > 0
-    out = positions.astype(np.float64, copy=True)
-    out[has] = np.stack([sx[has], sy[has]], axis=1) / mass[has, None]
-    return out
 
 
 def gaussian_log_density(points: FloatArray, centres: FloatArray, sigma: float) -> FloatArray:

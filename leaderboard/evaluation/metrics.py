@@ -17,6 +17,9 @@ point equidistant from several agents goes to the lowest agent index (as a dense
 would), so that results do not depend on the tree's internals. Bad arguments raise
 ``ValueError`` naming the parameter, its value and what is allowed.
 
+The measures of behaviour and of a trace (policy entropy, path length, P90/MAD,
+steps to 90 %) live in :mod:`leaderboard.evaluation.episode_metrics` and are re-exported here.
+
 ``scenario`` is a registered short name or id (:data:`SCENARIOS` lists the names). The
 scenario-dependent functions (:func:`task_metric`, :func:`task_distances`,
 :func:`higher_is_better`, :func:`improvement`) validate their arguments and ask the scenario
@@ -33,7 +36,14 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
 import spin_envs
+from leaderboard.evaluation.episode_metrics import action_as_distribution as action_as_distribution
+from leaderboard.evaluation.episode_metrics import p90_and_mad as p90_and_mad
+from leaderboard.evaluation.episode_metrics import path_length as path_length
+from leaderboard.evaluation.episode_metrics import per_agent_policy_entropy as per_agent_policy_entropy
+from leaderboard.evaluation.episode_metrics import policy_entropy as policy_entropy
+from leaderboard.evaluation.episode_metrics import steps_to_fraction as steps_to_fraction
 from leaderboard.evaluation.scenarios import resolve
+from spin_envs import lloyd
 from spin_envs.config import WorldConfig
 from spin_envs.scenarios import base as scenario_base
 from spin_envs.scenarios.coverage import spatial_entropy as _coverage_entropy
@@ -201,92 +211,15 @@ def voronoi_area_variance(positions: ArrayLike, arena_size: float = 100.0, latti
     return float(np.var(voronoi_areas(positions, arena_size, lattice)))
 
 
-def _distribution_rows(name: str, value: ArrayLike) -> NDArray[np.float64]:
-    """Rows clipped at 0 and normalised to sum 1; an all-zero row becomes uniform."""
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.ndim < 2 or arr.shape[-1] < 1:
-        raise ValueError(f"{name} must have shape (N, K) with K >= 1, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got NaN or inf")
-    arr = np.clip(arr, 0.0, None)
-    total = arr.sum(axis=-1, keepdims=True)
-    uniform = np.full_like(arr, 1.0 / arr.shape[-1])
-    return np.where(total > 0, arr / np.where(total > 0, total, 1.0), uniform)
-
-
-def action_as_distribution(actions: ArrayLike) -> NDArray[np.float64]:
-    """Reads actions as behaviour distributions, for policies that expose none (the paper's rule).
-
-    Args:
-        actions: ``(N, 5)`` actions; negative entries count as 0.
-
-    Returns:
-        ``(N, 5)`` rows summing to 1; an all-zero action becomes uniform.
-    """
-    return _distribution_rows("actions", actions)
-
-
-def per_agent_policy_entropy(distributions: ArrayLike) -> NDArray[np.float64]:
-    """Shannon entropy (nats) of each behaviour distribution, with ``0 · ln 0 = 0``.
-
-    Args:
-        distributions: ``(..., K)`` non-negative weights, normalised here per row.
-
-    Returns:
-        ``(...)`` entropies in ``[0, ln K]``.
-    """
-    p = _distribution_rows("distributions", distributions)
-    log_p = np.log(p, out=np.zeros_like(p), where=p > 0)
-    return -(p * log_p).sum(axis=-1) + 0.0  # + 0.0: no -0.0 for deterministic rows
-
-
-def policy_entropy(distributions: ArrayLike) -> float:
-    """Mean over agents of :func:`per_agent_policy_entropy`, ``(N, K)`` rows; nats."""
-    return float(per_agent_policy_entropy(distributions).mean())
-
-
-def path_length(trajectory: ArrayLike) -> float:
-    """Mean over agents of the distance travelled, ``Σ_t ‖x_{t+1} − x_t‖``.
-
-    Args:
-        trajectory: ``(T + 1, N, 2)`` positions; ``T = 0`` gives 0.
-
-    Returns:
-        Mean path length in arena units.
-    """
-    traj = np.asarray(trajectory, dtype=np.float64)
-    if traj.ndim != 3 or traj.shape[0] < 1 or traj.shape[1] < 1 or traj.shape[2] != 2:
-        raise ValueError(f"trajectory must have shape (T + 1, N, 2), got shape {traj.shape}")
-    if not np.all(np.isfinite(traj)):
-        raise ValueError("trajectory must be finite, got NaN or inf")
-    return float(np.linalg.norm(np.diff(traj, axis=0), axis=-1).sum(axis=0).mean())
-
-
-def p90_and_mad(distances: ArrayLike) -> tuple[float, float]:
-    """90th percentile and mean absolute deviation of a per-agent distance distribution.
-
-    Args:
-        distances: ``(N,)`` final per-agent distances, ``N >= 1``.
-
-    Returns:
-        ``(np.percentile(d, 90), mean |d − mean d|)``; the percentile interpolates linearly.
-    """
-    d = np.asarray(distances, dtype=np.float64)
-    if d.ndim != 1 or d.size < 1:
-        raise ValueError(f"distances must have shape (N,) with N >= 1, got shape {d.shape}")
-    if not np.all(np.isfinite(d)):
-        raise ValueError("distances must be finite, got NaN or inf")
-    return float(np.percentile(d, 90)), float(np.abs(d - d.mean()).mean())
-
-
-def lloyd_cost(positions: ArrayLike, arena_size: float = 100.0, lattice: int = 64) -> float:
+def lloyd_cost(positions: ArrayLike, arena_size: float = 100.0, lattice: int = lloyd.LLOYD_LATTICE) -> float:
     """Lloyd (locational) coverage cost ``H``: mean squared distance to the nearest agent.
 
     Returns:
-        ``mean_q min_i ‖q − x_i‖²`` over the lattice points ``q``; lower is better.
+        ``mean_q min_i ‖q − x_i‖²`` over the lattice points ``q``; lower is better
+        (:func:`spin_envs.lloyd.lloyd_cost`, the trainer's measure too).
     """
-    dist, _ = nearest_agent(arena_lattice(arena_size, lattice), positions)
-    return float(np.mean(dist**2))
+    side, points = _positive("arena_size", arena_size), _count("lattice", lattice, 2)
+    return lloyd.lloyd_cost(_points("positions", positions), side, points)
 
 
 def coverage_ratio(positions: ArrayLike, arena_size: float = 100.0, radius: float = 15.0, lattice: int = 64) -> float:
@@ -350,34 +283,6 @@ def overlap_count(positions: ArrayLike, min_distance: float = 4.0, tol: float = 
     # query_pairs includes the radius itself; the overlap test is strict.
     gaps = np.linalg.norm(pos[pairs[:, 0]] - pos[pairs[:, 1]], axis=1)
     return int(np.count_nonzero(gaps < threshold))
-
-
-def steps_to_fraction(trace: ArrayLike, fraction: float = 0.9, higher_is_better: bool = False) -> int:
-    """First step at which the improvement reaches ``fraction`` of the final improvement.
-
-    The improvement at step ``t`` is ``trace[0] − trace[t]`` (``trace[t] − trace[0]`` when
-    higher is better). If the final improvement is not positive, nothing needs reaching and
-    the result is 0.
-
-    Args:
-        trace: ``(T + 1,)`` task metric before each step and at the end.
-        fraction: share of the final improvement, in ``(0, 1]``.
-        higher_is_better: direction of the metric.
-
-    Returns:
-        Step index in ``[0, T]``.
-    """
-    values = np.asarray(trace, dtype=np.float64)
-    if values.ndim != 1 or values.size < 1:
-        raise ValueError(f"trace must have shape (T + 1,) with T >= 0, got shape {values.shape}")
-    if not np.all(np.isfinite(values)):
-        raise ValueError("trace must be finite, got NaN or inf")
-    if not 0 < fraction <= 1:
-        raise ValueError(f"fraction must be in (0, 1], got {fraction!r}")
-    gain = values - values[0] if higher_is_better else values[0] - values
-    if gain[-1] <= 0:
-        return 0
-    return int(np.argmax(gain >= fraction * gain[-1]))
 
 
 def higher_is_better(scenario: Scenario) -> bool:

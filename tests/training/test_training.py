@@ -11,7 +11,7 @@ import torch
 
 from mappo_training.checkpoint import CheckpointError, load_checkpoint
 from mappo_training.config import EVAL_SEEDS, TrainConfig
-from mappo_training.evaluate import lloyd_cost
+from mappo_training.evaluate import LLOYD_LATTICE, lloyd_cost
 from mappo_training.trainer import train
 
 from .conftest import tiny_config
@@ -125,7 +125,7 @@ def test_config_validation_and_seed_separation():
 def test_lloyd_cost_matches_a_naive_loop():
     rng = np.random.default_rng(3)
     pos = rng.uniform(0, 100, size=(7, 2))
-    axis = np.linspace(0, 100, 32)
+    axis = np.linspace(0, 100, LLOYD_LATTICE)
     naive = np.mean([min((x - p[0]) ** 2 + (y - p[1]) ** 2 for p in pos) for x in axis for y in axis])
     assert lloyd_cost(pos, 100.0) == pytest.approx(naive, rel=1e-12)
 
