@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import spin_envs
+from spin_envs.config import require
 
 #: The trainer's evaluation seeds. Training seeds are >= 10**6, so they never meet these nor the
 #: leaderboard's seeds (0 … 4).
@@ -35,11 +36,6 @@ SCENARIO_DEFAULTS: dict[str, dict[str, Any]] = {"multi_goal": {"actor_features":
 
 #: Training episode ``j`` is reset with ``(seed + 1) * TRAIN_SEED_STRIDE + j``.
 TRAIN_SEED_STRIDE = 10**6
-
-
-def _req(ok: bool, name: str, value: Any, allowed: str) -> None:
-    if not ok:
-        raise ValueError(f"{name}={value!r} is invalid: expected {allowed}")
 
 
 @dataclass(frozen=True)
@@ -164,7 +160,7 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         names = spin_envs.scenario_names()
-        _req(self.scenario in names, "scenario", self.scenario, f"one of {names}")
+        require(self.scenario in names, "scenario", self.scenario, f"one of {names}")
         for name in (
             "n_agents",
             "total_frames",
@@ -181,42 +177,44 @@ class TrainConfig:
             "eval_every",
         ):
             value = getattr(self, name)
-            _req(isinstance(value, int) and not isinstance(value, bool) and value >= 1, name, value, "an integer >= 1")
-        _req(isinstance(self.seed, int) and self.seed >= 0, "seed", self.seed, "an integer >= 0")
-        _req(
+            require(
+                isinstance(value, int) and not isinstance(value, bool) and value >= 1, name, value, "an integer >= 1"
+            )
+        require(isinstance(self.seed, int) and self.seed >= 0, "seed", self.seed, "an integer >= 0")
+        require(
             isinstance(self.snapshots, int) and not isinstance(self.snapshots, bool) and self.snapshots >= 0,
             "snapshots",
             self.snapshots,
             "an integer >= 0",
         )
-        _req(
+        require(
             self.coverage_credit in COVERAGE_CREDITS,
             "coverage_credit",
             self.coverage_credit,
             f"one of {list(COVERAGE_CREDITS)}",
         )
-        _req(
+        require(
             self.actor_features in ACTOR_FEATURES,
             "actor_features",
             self.actor_features,
             f"one of {list(ACTOR_FEATURES)}",
         )
-        _req(self.lr > 0, "lr", self.lr, "a number > 0")
-        _req(0 < self.gamma <= 1, "gamma", self.gamma, "a number in (0, 1]")
-        _req(0 <= self.gae_lambda <= 1, "gae_lambda", self.gae_lambda, "a number in [0, 1]")
-        _req(self.clip_epsilon > 0, "clip_epsilon", self.clip_epsilon, "a number > 0")
-        _req(self.entropy_coeff >= 0, "entropy_coeff", self.entropy_coeff, "a number >= 0")
-        _req(self.max_grad_norm > 0, "max_grad_norm", self.max_grad_norm, "a number > 0")
-        _req(self.reward_scale > 0, "reward_scale", self.reward_scale, "a number > 0")
-        _req(self.initial_scale > 0, "initial_scale", self.initial_scale, "a number > 0")
-        _req(
+        require(self.lr > 0, "lr", self.lr, "a number > 0")
+        require(0 < self.gamma <= 1, "gamma", self.gamma, "a number in (0, 1]")
+        require(0 <= self.gae_lambda <= 1, "gae_lambda", self.gae_lambda, "a number in [0, 1]")
+        require(self.clip_epsilon > 0, "clip_epsilon", self.clip_epsilon, "a number > 0")
+        require(self.entropy_coeff >= 0, "entropy_coeff", self.entropy_coeff, "a number >= 0")
+        require(self.max_grad_norm > 0, "max_grad_norm", self.max_grad_norm, "a number > 0")
+        require(self.reward_scale > 0, "reward_scale", self.reward_scale, "a number > 0")
+        require(self.initial_scale > 0, "initial_scale", self.initial_scale, "a number > 0")
+        require(
             self.minibatch_frames <= self.frames_per_batch,
             "minibatch_frames",
             self.minibatch_frames,
             f"at most frames_per_batch = n_envs * max_cycles = {self.frames_per_batch}",
         )
         seeds = tuple(self.eval_seeds)
-        _req(
+        require(
             len(seeds) >= 1 and all(isinstance(s, int) and 0 <= s < TRAIN_SEED_STRIDE for s in seeds),
             "eval_seeds",
             self.eval_seeds,

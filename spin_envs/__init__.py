@@ -21,7 +21,6 @@ from spin_envs.registry import (
     get_scenario,
     make,
     make_centralized,
-    make_vec,
     pprint_registry,
     register,
     register_all,
@@ -32,6 +31,7 @@ from spin_envs.scenarios.base import MetricInfo, Scenario
 from spin_envs.scenarios.coverage import CoverageEnv
 from spin_envs.scenarios.multigoal import MultiGoalEnv
 from spin_envs.scenarios.tracking import TrackingEnv
+from spin_envs.vector import make_vec
 from spin_envs.world import BatchedWorld
 
 register_all()

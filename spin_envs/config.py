@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from typing import Any, ClassVar, Literal
 
@@ -29,26 +30,42 @@ MAX_LLOYD_LATTICE = 4096
 _DICT_BYTES_PER_AGENT = 1024
 
 
-def _require(condition: bool, name: str, value: Any, allowed: str) -> None:
+def require(condition: bool, name: str, value: Any, allowed: str) -> None:
+    """The one check of every config: raise ``ValueError("name=value is invalid: expected allowed")`` unless ``condition``.
+
+    Args:
+        condition: Whether ``value`` is allowed.
+        name: The field, with its owner where that helps (``"ApfGains.pin"``).
+        value: The value given.
+        allowed: What is allowed, as the message's end (``"an integer >= 1"``).
+    """
     if not condition:
         raise ValueError(f"{name}={value!r} is invalid: expected {allowed}")
 
 
-def _is_int(value: Any) -> bool:
+def alternatives(values: Sequence[str]) -> str:
+    """The allowed values for :func:`require`'s message: ``'a', 'b' or 'c'``."""
+    quoted = [repr(v) for v in values]
+    return quoted[0] if len(quoted) == 1 else f"{', '.join(quoted[:-1])} or {quoted[-1]}"
+
+
+def is_int(value: Any) -> bool:
+    """Whether ``value`` is an integer (a bool is not)."""
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
-def _is_number(value: Any) -> bool:
+def is_number(value: Any) -> bool:
+    """Whether ``value`` is a finite real number (a bool is not)."""
     return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _int_at_least(name: str, value: Any, low: int) -> None:
-    _require(_is_int(value) and value >= low, name, value, f"an integer >= {low}")
+    require(is_int(value) and value >= low, name, value, f"an integer >= {low}")
 
 
 def _number(name: str, value: Any, low: float | None = None, high: float | None = None, open_low: bool = False) -> None:
     """A finite real number in ``[low, high]`` (``(low, high]`` with ``open_low``); either bound optional."""
-    inside = _is_number(value)
+    inside = is_number(value)
     if inside and low is not None:
         inside = value > low if open_low else value >= low
     if inside and high is not None:
@@ -59,11 +76,11 @@ def _number(name: str, value: Any, low: float | None = None, high: float | None 
         allowed = f"a finite number {'>' if open_low else '>='} {low:g}"
     else:
         allowed = "a finite number"
-    _require(inside, name, value, allowed)
+    require(inside, name, value, allowed)
 
 
 def _ordered(low_name: str, low: float, high_name: str, high: float) -> None:
-    _require(low <= high, low_name, low, f"at most {high_name}={high!r}")
+    require(low <= high, low_name, low, f"at most {high_name}={high!r}")
 
 
 @dataclass(frozen=True)
@@ -129,20 +146,20 @@ class WorldConfig:
         _number("wall_bounce", self.wall_bounce, -1, 0)
         _number("push_velocity_factor", self.push_velocity_factor, 0, 1)
         _int_at_least("exclusion_sweeps", self.exclusion_sweeps, 0)
-        _require(
-            _is_number(self.start_margin) and 0 <= self.start_margin < self.arena_size / 2,
+        require(
+            is_number(self.start_margin) and 0 <= self.start_margin < self.arena_size / 2,
             "start_margin",
             self.start_margin,
             f"a number in [0, arena_size/2 = {self.arena_size / 2})",
         )
-        _require(
+        require(
             self.exclusion in ("sequential", "vectorized"), "exclusion", self.exclusion, "'sequential' or 'vectorized'"
         )
-        _require(self.reward_mode in ("shaped", "zero"), "reward_mode", self.reward_mode, "'shaped' or 'zero'")
-        _require(isinstance(self.strict_actions, bool), "strict_actions", self.strict_actions, "True or False")
+        require(self.reward_mode in ("shaped", "zero"), "reward_mode", self.reward_mode, "'shaped' or 'zero'")
+        require(isinstance(self.strict_actions, bool), "strict_actions", self.strict_actions, "True or False")
         side = self.arena_size - 2 * self.start_margin
         fraction = self.n_agents * math.pi * self.body_radius**2 / side**2
-        _require(
+        require(
             fraction <= MAX_START_PACKING,
             "n_agents",
             self.n_agents,
@@ -234,7 +251,7 @@ def _check_grid(cfg: CoverageConfig | MultiGoalConfig) -> None:
     """Grid bounds in ``[0, 100]`` and a jitter that keeps every jittered cell centre in the arena."""
     _number("grid_low", cfg.grid_low, 0, 100)
     _number("grid_high", cfg.grid_high, 0, 100)
-    _require(cfg.grid_low < cfg.grid_high, "grid_low", cfg.grid_low, f"below grid_high={cfg.grid_high!r}")
+    require(cfg.grid_low < cfg.grid_high, "grid_low", cfg.grid_low, f"below grid_high={cfg.grid_high!r}")
     half_cell = (cfg.grid_high - cfg.grid_low) / (2 * cfg.grid_cells)
     room = min(cfg.grid_low + half_cell, 100 - (cfg.grid_high - half_cell))
     _number("jitter", cfg.jitter, 0, room)
@@ -262,8 +279,8 @@ class CoverageConfig(WorldConfig):
 
     def __post_init__(self) -> None:
         _check_grid(self)
-        _require(
-            _is_int(self.lloyd_lattice) and 2 <= self.lloyd_lattice <= MAX_LLOYD_LATTICE,
+        require(
+            is_int(self.lloyd_lattice) and 2 <= self.lloyd_lattice <= MAX_LLOYD_LATTICE,
             "lloyd_lattice",
             self.lloyd_lattice,
             f"an integer in [2, {MAX_LLOYD_LATTICE}]",
@@ -297,5 +314,5 @@ class MultiGoalConfig(WorldConfig):
 
     def __post_init__(self) -> None:
         _check_grid(self)
-        _require(_is_int(self.n_goals) and 1 <= self.n_goals <= 4, "n_goals", self.n_goals, "an integer in [1, 4]")
+        require(is_int(self.n_goals) and 1 <= self.n_goals <= 4, "n_goals", self.n_goals, "an integer in [1, 4]")
         super().__post_init__()

@@ -168,19 +168,6 @@ def make(
     return env
 
 
-def make_vec(env_id: str, num_envs: int = 1, **kwargs: Any) -> Any:
-    """Create the batched Gymnasium vector env of ``num_envs`` copies (:class:`~spin_envs.vector.SwarmVectorEnv`).
-
-    Args:
-        env_id: A registered id or a short scenario name.
-        num_envs: Number of copies ``E``.
-        **kwargs: ``noise_sigma``, ``dropout_rate``, ``autoreset_mode`` and config fields.
-    """
-    from spin_envs.vector import SwarmVectorEnv
-
-    return SwarmVectorEnv(env_id, num_envs=num_envs, **kwargs)
-
-
 def make_centralized(env_id: str, **kwargs: Any) -> Any:
     """Gymnasium entry point: a :class:`~spin_envs.gym_view.CentralizedSwarmEnv` over :func:`make`."""
     from spin_envs.gym_view import CentralizedSwarmEnv
@@ -215,14 +202,10 @@ def register_all() -> None:
             gymnasium.register(
                 id=env_id,
                 entry_point="spin_envs.registry:make_centralized",
-                vector_entry_point="spin_envs.registry:_vector_entry",
+                vector_entry_point="spin_envs.vector:make_vec",
                 kwargs={"env_id": env_id},
             )
 
 
 def _parallel_entry(env_id: str, **kwargs: Any) -> Any:
     return make(env_id, **kwargs)
-
-
-def _vector_entry(env_id: str, num_envs: int = 1, **kwargs: Any) -> Any:
-    return make_vec(env_id, num_envs=num_envs, **kwargs)

@@ -150,3 +150,14 @@ class SwarmVectorEnv(VectorEnv):
 
     def close(self, **kwargs: Any) -> None:
         """Nothing to release: the copies live in this process's arrays."""
+
+
+def make_vec(env_id: str, num_envs: int = 1, **kwargs: Any) -> SwarmVectorEnv:
+    """Create the batched Gymnasium vector env of ``num_envs`` copies (Gymnasium's ``vector_entry_point``).
+
+    Args:
+        env_id: A registered id or a short scenario name.
+        num_envs: Number of copies ``E``.
+        **kwargs: ``noise_sigma``, ``dropout_rate``, ``autoreset_mode`` and config fields.
+    """
+    return SwarmVectorEnv(env_id, num_envs=num_envs, **kwargs)

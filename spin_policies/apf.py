@@ -23,13 +23,13 @@ kind (:func:`~spin_policies.base.per_scenario`).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 
 import numpy as np
 from scipy.spatial import cKDTree
 
+from spin_envs.config import is_number, require
 from spin_policies.base import (
     BasePolicy,
     FloatArray,
@@ -44,20 +44,17 @@ from spin_policies.targets import assign_goals
 
 
 def _check_nonneg(owner: str, name: str, value: float) -> None:
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value < 0:
-        raise ValueError(f"{owner}.{name}={value!r} is invalid: expected a finite number >= 0")
+    require(is_number(value) and value >= 0, f"{owner}.{name}", value, "a finite number >= 0")
 
 
 def _check_positive(owner: str, name: str, value: float) -> None:
     _check_nonneg(owner, name, value)
-    if value <= 0:
-        raise ValueError(f"{owner}.{name}={value!r} is invalid: expected a finite number > 0")
+    require(value > 0, f"{owner}.{name}", value, "a finite number > 0")
 
 
 def _check_probability(owner: str, name: str, value: float) -> None:
     _check_nonneg(owner, name, value)
-    if value >= 1:
-        raise ValueError(f"{owner}.{name}={value!r} is invalid: expected a number in [0, 1)")
+    require(value < 1, f"{owner}.{name}", value, "a number in [0, 1)")
 
 
 @dataclass(frozen=True)
@@ -116,6 +113,10 @@ class ApfConfig:
         _check_nonneg("ApfConfig", "slot_radius", self.slot_radius)
         _check_positive("ApfConfig", "repulsion_radius", self.repulsion_radius)
         _check_positive("ApfConfig", "boundary_margin", self.boundary_margin)
+
+    def by_scenario(self) -> dict[str, ApfGains]:
+        """The gains per built-in scenario (:func:`~spin_policies.base.per_scenario`)."""
+        return {"tracking": self.tracking, "multi_goal": self.multi_goal, "coverage": self.coverage}
 
     def ring(self, target_kind: str) -> float:
         """Slot-ring radius around the points of a ``target_kind`` (unused for anchors)."""
@@ -185,7 +186,7 @@ class ApfPolicy(BasePolicy):
 
     def __init__(self, context: PolicyContext, config: ApfConfig | None = None) -> None:
         super().__init__(context, config)
-        self.gains: ApfGains = per_scenario(self.config, self.task, ApfGains)
+        self.gains: ApfGains = per_scenario(self.config.by_scenario(), self.task, "ApfConfig")
 
     def control(self, view: JointView) -> FloatArray:
         """The control vector ``u`` ``(N, 2)``."""

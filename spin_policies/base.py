@@ -10,9 +10,10 @@ relative target entries.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from functools import lru_cache
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,6 +23,8 @@ from spin_envs.config import WorldConfig
 from spin_envs.core import obs_dim, observation_layout
 from spin_envs.scenarios.base import Scenario
 from spin_policies.targets import consensus
+
+T = TypeVar("T")
 
 FloatArray = NDArray[np.float64]
 
@@ -264,35 +267,31 @@ def resolve_scenario(scenario: str) -> Scenario:
         ) from None
 
 
-def per_scenario(config: Any, scenario: Scenario, kind: type | tuple[type, ...], suffix: str = "") -> Any:
-    """A policy constant that the paper gives per scenario, from the policy's config.
+def per_scenario(constants: Mapping[str, T], scenario: Scenario, owner: str) -> T:
+    """A policy constant that the paper gives per scenario, from the policy's table of them.
 
-    The config holds one field per scenario, named after it (``ApfConfig.tracking``, or
-    ``LloydConfig.tracking_sigma`` with ``suffix="_sigma"``). A scenario without its own
-    field (one registered by a user) takes the field of the built-in scenario whose targets
-    are of the same kind (``Scenario.target_kind``: Tracking's for ``"target"``, MultiGoal's
-    for ``"goal"``, Coverage's for ``"anchor"``).
+    ``constants`` maps a scenario name to its constant (``ApfConfig.by_scenario()``,
+    ``LloydConfig.sigmas()``). A scenario without its own entry (one registered by a user)
+    takes the entry of the built-in scenario whose targets are of the same kind
+    (``Scenario.target_kind``: Tracking's for ``"target"``, MultiGoal's for ``"goal"``,
+    Coverage's for ``"anchor"``).
 
     Args:
-        config: The policy's config dataclass.
+        constants: Scenario name -> constant, in the config's field order.
         scenario: The scenario to serve.
-        kind: Type(s) of the per-scenario fields (``ApfGains``; ``(int, float)``).
-        suffix: What follows the scenario name in the field names.
+        owner: The config's name, for the error.
 
     Raises:
-        ValueError: if neither the scenario nor a scenario of its target kind has a field.
+        ValueError: if neither the scenario nor a scenario of its target kind has an entry.
     """
-    own = getattr(config, f"{scenario.name}{suffix}", None)
-    if isinstance(own, kind):
-        return own
+    if scenario.name in constants:
+        return constants[scenario.name]
     registered = spin_envs.scenario_names()
-    for f in fields(config):
-        name = f.name.removesuffix(suffix)
-        if f.name.endswith(suffix) and name in registered and isinstance(getattr(config, f.name), kind):
-            if spin_envs.get_scenario(name).target_kind == scenario.target_kind:
-                return getattr(config, f.name)
+    for name, value in constants.items():
+        if name in registered and spin_envs.get_scenario(name).target_kind == scenario.target_kind:
+            return value
     raise ValueError(
-        f"{type(config).__name__} has no constants for scenario {scenario.name!r} "
+        f"{owner} has no constants for scenario {scenario.name!r} "
         f"(target_kind={scenario.target_kind!r}) nor for a scenario of that target kind"
     )
 
@@ -322,8 +321,6 @@ class BasePolicy:
     @classmethod
     def for_env(cls, env: Any, **overrides: Any) -> BasePolicy:
         """Build the policy for ``env``; ``overrides`` are config fields (an unknown one is an error)."""
-        from dataclasses import fields
-
         names = [f.name for f in fields(cls.config_cls)]
         unknown = sorted(set(overrides) - set(names))
         if unknown:

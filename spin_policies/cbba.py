@@ -53,6 +53,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 from scipy.special import softmax
 
+from spin_envs.config import is_number, require
 from spin_policies import swarm_kernels
 from spin_policies.apf import radial_pair_sum
 from spin_policies.auction import local_cbaa_assign, sparse_auction_assign
@@ -74,11 +75,8 @@ IntArray = NDArray[np.intp]
 def _check(
     owner: str, name: str, value: float, low: float = 0.0, high: float = math.inf, open_high: bool = False
 ) -> None:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    ok = ok and low <= value and (value < high if open_high else value <= high)
-    if not ok:
-        bracket = ")" if open_high else "]"
-        raise ValueError(f"{owner}.{name}={value!r} is invalid: expected a finite number in [{low}, {high}{bracket}")
+    ok = is_number(value) and low <= value and (value < high if open_high else value <= high)
+    require(ok, f"{owner}.{name}", value, f"a finite number in [{low}, {high}{')' if open_high else ']'}")
 
 
 @dataclass(frozen=True)
@@ -136,10 +134,14 @@ class CbbaConfig:
         _check("CbbaConfig", "boundary_margin", self.boundary_margin, 1e-9)
         _check("CbbaConfig", "bid_pin", self.bid_pin, 0.0, 1.0, open_high=True)
         rounds = self.consensus_rounds
-        if not isinstance(rounds, int) or isinstance(rounds, bool) or rounds < 1:
-            raise ValueError(f"CbbaConfig.consensus_rounds={rounds!r} is invalid: expected an integer >= 1")
-        if not isinstance(self.dense_max, int) or isinstance(self.dense_max, bool) or self.dense_max < 0:
-            raise ValueError(f"CbbaConfig.dense_max={self.dense_max!r} is invalid: expected an integer >= 0")
+        ok = isinstance(rounds, int) and not isinstance(rounds, bool) and rounds >= 1
+        require(ok, "CbbaConfig.consensus_rounds", rounds, "an integer >= 1")
+        ok = isinstance(self.dense_max, int) and not isinstance(self.dense_max, bool) and self.dense_max >= 0
+        require(ok, "CbbaConfig.dense_max", self.dense_max, "an integer >= 0")
+
+    def by_scenario(self) -> dict[str, CbbaSlots]:
+        """The slot rings per built-in scenario (:func:`~spin_policies.base.per_scenario`)."""
+        return {"tracking": self.tracking, "multi_goal": self.multi_goal, "coverage": self.coverage}
 
 
 def slot_layout(targets: FloatArray, n_agents: int, radius: float) -> tuple[FloatArray, IntArray, FloatArray]:
@@ -235,7 +237,7 @@ class CbbaPolicy(BasePolicy):
         self._bids: FloatArray | None = None
         self.assignment: IntArray | None = None
         #: The scenario's slot settings.
-        self.slots: CbbaSlots = per_scenario(self.config, self.task, CbbaSlots)
+        self.slots: CbbaSlots = per_scenario(self.config.by_scenario(), self.task, "CbbaConfig")
 
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)

@@ -49,6 +49,7 @@ from typing import Literal
 
 import numpy as np
 
+from spin_envs.config import is_int, is_number, require
 from spin_envs.lloyd import centroids_of_cells, voronoi_centroids
 from spin_policies import swarm_kernels
 from spin_policies.base import (
@@ -68,11 +69,8 @@ LATTICE_BLOCK = 8
 
 
 def _positive(name: str, value: float, allow_zero: bool = False) -> None:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    if not ok or value < 0 or (value == 0 and not allow_zero):
-        raise ValueError(
-            f"LloydConfig.{name}={value!r} is invalid: expected a finite number {'>=' if allow_zero else '>'} 0"
-        )
+    ok = is_number(value) and (value >= 0 if allow_zero else value > 0)
+    require(ok, f"LloydConfig.{name}", value, f"a finite number {'>=' if allow_zero else '>'} 0")
 
 
 @dataclass(frozen=True)
@@ -106,16 +104,24 @@ class LloydConfig:
         for name in ("gain", "max_speed", "tracking_sigma", "multi_goal_sigma"):
             _positive(name, getattr(self, name))
         _positive("pin", self.pin, allow_zero=True)
-        if self.pin >= 1:
-            raise ValueError(f"LloydConfig.pin={self.pin!r} is invalid: expected a number in [0, 1)")
-        if not isinstance(self.lattice, int) or isinstance(self.lattice, bool) or self.lattice < 2:
-            raise ValueError(f"LloydConfig.lattice={self.lattice!r} is invalid: expected an integer >= 2")
-        if not isinstance(self.bucket_min, int) or isinstance(self.bucket_min, bool) or self.bucket_min < 1:
-            raise ValueError(f"LloydConfig.bucket_min={self.bucket_min!r} is invalid: expected an integer >= 1")
-        if self.action_map not in ("direction", "proportional"):
-            raise ValueError(
-                f"LloydConfig.action_map={self.action_map!r} is invalid: expected 'direction' or 'proportional'"
-            )
+        require(self.pin < 1, "LloydConfig.pin", self.pin, "a number in [0, 1)")
+        require(is_int(self.lattice) and self.lattice >= 2, "LloydConfig.lattice", self.lattice, "an integer >= 2")
+        require(
+            is_int(self.bucket_min) and self.bucket_min >= 1,
+            "LloydConfig.bucket_min",
+            self.bucket_min,
+            "an integer >= 1",
+        )
+        require(
+            self.action_map in ("direction", "proportional"),
+            "LloydConfig.action_map",
+            self.action_map,
+            "'direction' or 'proportional'",
+        )
+
+    def sigmas(self) -> dict[str, float]:
+        """The density widths per built-in scenario whose points are to be reached (:func:`~spin_policies.base.per_scenario`)."""
+        return {"tracking": self.tracking_sigma, "multi_goal": self.multi_goal_sigma}
 
 
 def lattice_axis(arena_size: float, lattice: int) -> FloatArray:
@@ -182,7 +188,7 @@ class LloydPolicy(BasePolicy):
         # Anchors of a coverage task: uniform density; points to reach: a Gaussian of width σ.
         uniform = self.task.target_kind == "anchor"
         self.sigma: float | None = (
-            None if uniform else float(per_scenario(self.config, self.task, (int, float), "_sigma"))
+            None if uniform else float(per_scenario(self.config.sigmas(), self.task, "LloydConfig"))
         )
 
     def log_density(self, view: JointView) -> FloatArray | None:

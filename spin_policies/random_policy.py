@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from spin_envs.config import is_int, require
 from spin_policies.base import BasePolicy, FloatArray, JointView, PolicyContext
 
 
@@ -21,10 +22,8 @@ class RandomConfig:
     seed: int | None = None
 
     def __post_init__(self) -> None:
-        if self.seed is not None and (
-            not isinstance(self.seed, (int, np.integer)) or isinstance(self.seed, bool) or self.seed < 0
-        ):
-            raise ValueError(f"RandomConfig.seed={self.seed!r} is invalid: expected None or an integer >= 0")
+        ok = self.seed is None or (is_int(self.seed) and self.seed >= 0)
+        require(ok, "RandomConfig.seed", self.seed, "None or an integer >= 0")
 
 
 class RandomPolicy(BasePolicy):

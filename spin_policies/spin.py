@@ -24,6 +24,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from spin_envs.config import alternatives, require
 from spin_policies import spin_kernels, tensor
 from spin_policies.base import BasePolicy, FloatArray, JointView, control_to_distribution
 from spin_policies.fields import Method, repulsion
@@ -130,28 +131,23 @@ class SpinConfig:
     post_modulation: bool = True
 
     def __post_init__(self) -> None:
-        if self.coupling not in ("product", "interference"):
-            raise ValueError(f"coupling={self.coupling!r} is invalid: expected 'product' or 'interference'")
-        if self.contraction not in ("auto", "full"):
-            raise ValueError(f"contraction={self.contraction!r} is invalid: expected 'auto' or 'full'")
-        if self.mapper not in ("paper", "trained", "uniform", "signal"):
-            raise ValueError(f"mapper={self.mapper!r} is invalid: expected 'paper', 'trained', 'uniform' or 'signal'")
-        if self.reweighting not in ("bounded", "direct"):
-            raise ValueError(f"reweighting={self.reweighting!r} is invalid: expected 'bounded' or 'direct'")
+        choices = {
+            "coupling": ("product", "interference"),
+            "contraction": ("auto", "full"),
+            "mapper": ("paper", "trained", "uniform", "signal"),
+            "reweighting": ("bounded", "direct"),
+        }
+        for name, allowed in choices.items():
+            value = getattr(self, name)
+            require(value in allowed, name, value, alternatives(allowed))
         for name in ("signal_repulsion", "coverage_modulation", "tensor_layer", "post_modulation"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name}={getattr(self, name)!r} is invalid: expected True or False")
+            require(isinstance(getattr(self, name), bool), name, getattr(self, name), "True or False")
         for name in ("gamma", "dt", "repulsion_length", "clique_radius"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name}={getattr(self, name)!r} is invalid: expected a number > 0")
-        if self.repulsion_method not in ("auto", "dense", "pairs", "mesh"):
-            raise ValueError(
-                f"repulsion_method={self.repulsion_method!r} is invalid: expected 'auto', 'dense', 'pairs' or 'mesh'"
-            )
-        if not isinstance(self.clique_k, int) or self.clique_k < 1:
-            raise ValueError(f"clique_k={self.clique_k!r} is invalid: expected an integer >= 1")
-        if not 0.0 <= self.coupling_strength <= 1.0:
-            raise ValueError(f"coupling_strength={self.coupling_strength!r} is invalid: expected a number in [0, 1]")
+            require(getattr(self, name) > 0, name, getattr(self, name), "a number > 0")
+        methods = ("auto", "dense", "pairs", "mesh")
+        require(self.repulsion_method in methods, "repulsion_method", self.repulsion_method, alternatives(methods))
+        require(isinstance(self.clique_k, int) and self.clique_k >= 1, "clique_k", self.clique_k, "an integer >= 1")
+        require(0.0 <= self.coupling_strength <= 1.0, "coupling_strength", self.coupling_strength, "a number in [0, 1]")
 
 
 #: The pin weight of the ablation mappers ``"uniform"`` and ``"signal"``: the uniform share.

@@ -14,7 +14,7 @@ from spin_envs.config import WorldConfig
 from spin_envs.scenarios.base import MetricInfo, Scenario
 from spin_policies.apf import ApfConfig, ApfGains
 from spin_policies.base import per_scenario
-from spin_policies.cbba import CbbaConfig, CbbaSlots
+from spin_policies.cbba import CbbaConfig
 from spin_policies.lloyd import LloydConfig
 from spin_policies.targets import assign_goals, ranked_anchor_goals, ring_slots_multigoal, tracking_ring
 
@@ -32,25 +32,27 @@ def _scenario(name: str, kind: str) -> Scenario:
 def test_built_in_scenarios_get_their_own_constants(kind: str) -> None:
     built_in = next(s for s in spin_envs.scenario_names()[:3] if spin_envs.get_scenario(s).target_kind == kind)
     scenario = spin_envs.get_scenario(built_in)
-    assert per_scenario(ApfConfig(), scenario, ApfGains) is getattr(ApfConfig(), built_in)
-    assert per_scenario(CbbaConfig(), scenario, CbbaSlots) is getattr(CbbaConfig(), built_in)
+    assert per_scenario(ApfConfig().by_scenario(), scenario, "ApfConfig") is getattr(ApfConfig(), built_in)
+    assert per_scenario(CbbaConfig().by_scenario(), scenario, "CbbaConfig") is getattr(CbbaConfig(), built_in)
 
 
 def test_a_scenario_without_its_own_takes_those_of_its_target_kind() -> None:
     custom = ApfConfig(multi_goal=ApfGains(0.5, 1.0, 0.5, 0.1))
-    assert per_scenario(custom, _scenario("patrol", "goal"), ApfGains) == ApfGains(0.5, 1.0, 0.5, 0.1)
-    assert per_scenario(ApfConfig(), _scenario("chase", "target"), ApfGains) == ApfConfig().tracking
-    assert per_scenario(CbbaConfig(), _scenario("spread", "anchor"), CbbaSlots) == CbbaConfig().coverage
+    assert per_scenario(custom.by_scenario(), _scenario("patrol", "goal"), "ApfConfig") == ApfGains(0.5, 1.0, 0.5, 0.1)
+    assert per_scenario(ApfConfig().by_scenario(), _scenario("chase", "target"), "ApfConfig") == ApfConfig().tracking
+    assert (
+        per_scenario(CbbaConfig().by_scenario(), _scenario("spread", "anchor"), "CbbaConfig") == CbbaConfig().coverage
+    )
     lloyd = LloydConfig(tracking_sigma=3.0)
-    assert per_scenario(lloyd, _scenario("chase", "target"), (int, float), "_sigma") == 3.0
-    assert per_scenario(lloyd, _scenario("patrol", "goal"), (int, float), "_sigma") == 6.0
-    # A field named after the scenario wins over the kind's.
-    assert per_scenario(lloyd, spin_envs.get_scenario("multi_goal"), (int, float), "_sigma") == 6.0
+    assert per_scenario(lloyd.sigmas(), _scenario("chase", "target"), "LloydConfig") == 3.0
+    assert per_scenario(lloyd.sigmas(), _scenario("patrol", "goal"), "LloydConfig") == 6.0
+    # An entry named after the scenario wins over the kind's.
+    assert per_scenario(lloyd.sigmas(), spin_envs.get_scenario("multi_goal"), "LloydConfig") == 6.0
 
 
 def test_no_constants_for_a_kind_is_a_clear_error() -> None:
     with pytest.raises(ValueError, match="LloydConfig has no constants for scenario 'spread'.*'anchor'"):
-        per_scenario(LloydConfig(), _scenario("spread", "anchor"), (int, float), "_sigma")
+        per_scenario(LloydConfig().sigmas(), _scenario("spread", "anchor"), "LloydConfig")
 
 
 def test_goal_rule_by_target_kind_is_the_paper_rule_bit_for_bit() -> None:
