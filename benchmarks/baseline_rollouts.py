@@ -55,7 +55,7 @@ def entropy(p: np.ndarray) -> float:
 
 
 def prototype_step(x: np.ndarray, v: np.ndarray, actions: np.ndarray, cfg: spin_envs.WorldConfig, tol: float = 1e-6):
-    """The prototype's world step (docs/envs.md, "dynamics") with body exclusion pair by pair, in index order.
+    """The prototype's world step (docs/envs.md, "Body exclusion and its tolerance"), its exclusion pair by pair in index order.
 
     Each sweep visits the pairs ``i < j`` in order; a pair closer than ``2r − tol`` is pushed
     apart by half the penetration each, both velocities × 0.6, both clamped into the arena;

@@ -15,13 +15,40 @@ from __future__ import annotations
 import argparse
 import ast
 import dataclasses
+import importlib
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
 
 import spin_envs
 from mappo_training.config import TrainConfig
+
+
+def _scenario(text: str) -> str:
+    """The short name of a registered scenario named by its short name, its id, or ``module:id``.
+
+    ``module:id`` imports ``module`` first (the current directory is on ``sys.path`` for it),
+    which registers the scenario with :func:`spin_envs.register`, as the leaderboard does.
+    """
+    module, sep, name = text.partition(":")
+    if sep:
+        if os.getcwd() not in sys.path:
+            sys.path.insert(0, os.getcwd())
+        try:
+            importlib.import_module(module)
+        except (ImportError, ValueError) as err:  # ValueError: an empty module name
+            raise argparse.ArgumentTypeError(f"cannot import module {module!r} ({err})") from None
+    else:
+        name = text
+    try:
+        return spin_envs.get_scenario(name).name
+    except (KeyError, ValueError, TypeError):
+        raise argparse.ArgumentTypeError(
+            f"unknown scenario {name!r}: expected one of {spin_envs.scenario_names()}, a registered id "
+            f"{sorted(spin_envs.REGISTRY)} or module:id"
+        ) from None
 
 
 def _parse_set(items: list[str]) -> dict[str, Any]:
@@ -59,7 +86,12 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=__doc__.split("Examples::", 1)[1],
     )
     parser.add_argument(
-        "--scenario", required=True, choices=spin_envs.scenario_names(), help="registered scenario short name"
+        "--scenario",
+        required=True,
+        type=_scenario,
+        metavar="SCENARIO",
+        help=f"a registered scenario: a short name ({', '.join(spin_envs.scenario_names())}), an id "
+        "(spin/Tracking-v0) or module:id for one registered by a module of yours on import",
     )
     parser.add_argument(
         "--frames",
@@ -132,6 +164,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="ADDR",
         help="with --backend ray: a running Ray cluster's address (default: start a local Ray instance)",
     )
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        metavar="T",
+        help="torch threads of this process (default: 1; small networks train fastest on one)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="hide the tqdm progress bar")
     return parser
 
@@ -186,10 +225,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"spin-mappo-train: {err}", file=sys.stderr)
         return 2
     # torch is imported only now for a new run, so that --help and config errors are instant.
+    import torch
+
     from mappo_training.checkpoint import CheckpointError, load_checkpoint, policy_payload, save_checkpoint
     from mappo_training.run_folder import RunFolderError
     from mappo_training.trainer import train
 
+    # The command's choice, not the library's: train() leaves the process's torch settings alone.
+    torch.set_num_threads(max(1, args.threads))
     try:
         summary = train(
             config,

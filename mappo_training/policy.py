@@ -94,7 +94,6 @@ class MappoPolicy:
         config: MappoPolicyConfig | None = None,
         source: str = "checkpoint",
     ) -> None:
-        torch.set_num_threads(1)
         self.config = config if config is not None else MappoPolicyConfig()
         validate_payload(payload, source)
         info = dict(payload["env_info"])

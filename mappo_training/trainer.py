@@ -93,7 +93,6 @@ class Trainer:
     """
 
     def __init__(self, config: TrainConfig, out_dir: str | Path) -> None:
-        torch.set_num_threads(1)
         set_composite_lp_aggregate(False).set()
         self.config = cfg = config
         self.out_dir = Path(out_dir)

@@ -74,7 +74,7 @@ class SwarmEnv(ParallelEnv):
         # One empty info dict shared by every agent: nothing writes into it.
         self._empty_info: dict[str, Any] = {}
         # The step's constant dicts, copied rather than rebuilt: a copy of a dict skips the
-        # hashing and insertion of N keys (about 7x faster at N = 10,000).
+        # hashing and insertion of N keys, which dominates a step of a large swarm.
         every = self.possible_agents
         self._flag_dicts = {flag: dict.fromkeys(every, flag) for flag in (False, True)}
         self._info_dict = dict.fromkeys(every, self._empty_info)
