@@ -13,6 +13,8 @@ Exit status (:data:`EXIT_CODES`): 0 everything ran and was written; 1 some cells
 failed, nothing was left to run, or ``--out`` cannot be written); 4 ``--out`` is in use by
 another run; 130 interrupted (a rerun resumes). ``--policy`` imports and runs the named
 module's code; only then is the current directory put on ``sys.path``.
+
+May import: :mod:`leaderboard.studies` and everything below it (docs/architecture.md).
 """
 
 from __future__ import annotations
