@@ -17,6 +17,8 @@ all pairs of a sweep at once (``"vectorized"``); see :mod:`spin_envs.kernels` fo
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
@@ -98,7 +100,9 @@ def step_world(positions: FloatArray, velocities: FloatArray, actions: FloatArra
         )  # fmt: skip
 
 
-def peers(positions: FloatArray, cfg: WorldConfig, radius: float | None = None, k: int | None = None):
+def peers(
+    positions: FloatArray, cfg: WorldConfig, radius: float | None = None, k: int | None = None
+) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
     """The nearest peers of every agent of every copy (see :func:`nearest_peers`).
 
     Args:
@@ -163,7 +167,7 @@ def observation_layout(n_targets: int, k_max: int) -> dict[str, slice]:
 
 
 # ------------------------------------------------------- single-state helpers
-def _batch(array: NDArray, width: int) -> FloatArray:
+def _batch(array: NDArray[Any], width: int) -> FloatArray:
     return np.array(array, dtype=np.float64, order="C").reshape(1, -1, width)
 
 
@@ -214,7 +218,8 @@ def build_observations(
     positions: FloatArray, velocities: FloatArray, targets: FloatArray, cfg: WorldConfig
 ) -> NDArray[np.float32]:
     """Observations ``(N, obs_dim)`` of a single state (:func:`observe` with ``E = 1``)."""
-    return observe(_batch(positions, 2), _batch(velocities, 2), _batch(targets, 2), cfg)[0]
+    result: NDArray[np.float32] = observe(_batch(positions, 2), _batch(velocities, 2), _batch(targets, 2), cfg)[0]
+    return result
 
 
 def overlapping_pairs(positions: FloatArray, distance: float) -> NDArray[np.intp]:
@@ -225,4 +230,5 @@ def overlapping_pairs(positions: FloatArray, distance: float) -> NDArray[np.intp
     pairs = cKDTree(x).query_pairs(np.nextafter(distance, 0.0), output_type="ndarray").astype(np.intp)
     d2 = ((x[pairs[:, 0]] - x[pairs[:, 1]]) ** 2).sum(axis=1)
     pairs = pairs[d2 < distance * distance]
-    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    result: NDArray[np.intp] = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    return result

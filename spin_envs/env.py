@@ -33,7 +33,7 @@ def build_config(config_cls: type[WorldConfig], config: WorldConfig | None, over
     return dataclasses.replace(base, **overrides) if overrides else base
 
 
-class SwarmEnv(ParallelEnv):
+class SwarmEnv(ParallelEnv):  # type: ignore[misc]  # pettingzoo ships no type information
     """A swarm of ``N`` point agents in ``[0, L]²`` (see docs/envs.md); one subclass per scenario.
 
     Args:
@@ -48,7 +48,7 @@ class SwarmEnv(ParallelEnv):
         "name": "swarm_v0",
         "is_parallelizable": True,
     }
-    scenario: Scenario
+    scenario: Scenario[Any]
 
     def __init__(self, config: WorldConfig | None = None, render_mode: str | None = None, **overrides: Any) -> None:
         self.config = build_config(self.scenario.config_cls, config, overrides)
@@ -123,17 +123,20 @@ class SwarmEnv(ParallelEnv):
     @property
     def positions(self) -> FloatArray:
         """True positions ``(N, 2)`` (a copy)."""
-        return self.world.positions[0].copy()
+        result: FloatArray = self.world.positions[0].copy()
+        return result
 
     @property
     def velocities(self) -> FloatArray:
         """True velocities ``(N, 2)`` (a copy)."""
-        return self.world.velocities[0].copy()
+        result: FloatArray = self.world.velocities[0].copy()
+        return result
 
     @property
     def targets(self) -> FloatArray:
         """True targets ``(M, 2)`` at the current step (a copy)."""
-        return self.world.targets[0].copy()
+        result: FloatArray = self.world.targets[0].copy()
+        return result
 
     @property
     def timestep(self) -> int:
@@ -151,10 +154,13 @@ class SwarmEnv(ParallelEnv):
 
     def state(self) -> NDArray[np.float32]:
         """Global state: positions (2N), velocities (2N), targets (2M), ``t / max_cycles``."""
-        return self.world.state()[0]
+        result: NDArray[np.float32] = self.world.state()[0]
+        return result
 
     # ------------------------------------------------------------------ reset
-    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, NDArray[np.float32]], dict[str, dict[str, Any]]]:
         """Start an episode; see :meth:`reset_arrays` for ``options``.
 
         Returns:
@@ -178,10 +184,19 @@ class SwarmEnv(ParallelEnv):
                 phase; ``target_path`` replays a recorded target path. Unknown keys are
                 ignored with a ``UserWarning``.
         """
-        return self.world.reset(np.zeros(1, np.int64), [seed], [options])[0]
+        result: NDArray[np.float32] = self.world.reset(np.zeros(1, np.int64), [seed], [options])[0]
+        return result
 
     # ------------------------------------------------------------------- step
-    def step(self, actions: dict[str, Any]):
+    def step(
+        self, actions: dict[str, Any]
+    ) -> tuple[
+        dict[str, NDArray[np.float32]],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
         """Advance every agent one step.
 
         Args:
@@ -297,7 +312,8 @@ class SwarmEnv(ParallelEnv):
         if mode == "human":
             self._renderer.show(frame, self.metadata["render_fps"])
             return None
-        return frame
+        result: NDArray[np.uint8] | None = frame
+        return result
 
     def close(self) -> None:
         if self._renderer is not None:

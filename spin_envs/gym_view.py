@@ -42,7 +42,9 @@ class CentralizedSwarmEnv(gymnasium.Env):
         self.render_mode = base.render_mode
         self._wrapped = parallel_env is not base
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         super().reset(seed=seed)
         # The parallel env draws from this view's generator.
         self._base.np_random = self.np_random
@@ -57,7 +59,7 @@ class CentralizedSwarmEnv(gymnasium.Env):
             return self._stack(obs), {}
         return self._base.reset_arrays(options=options).copy(), {}
 
-    def step(self, action: NDArray[np.floating]):
+    def step(self, action: NDArray[np.floating]) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         if self._wrapped:
             agents = self._base.possible_agents
             obs, rewards, _, truncs, _ = self.parallel_env.step(dict(zip(agents, np.asarray(action), strict=True)))

@@ -37,7 +37,7 @@ class EnvEntry:
     defaults: dict[str, Any] = field(default_factory=dict)
 
 
-def _summary(scenario: Scenario) -> str:
+def _summary(scenario: Scenario[Any]) -> str:
     metric = scenario.metric
     better = "higher" if metric.higher_is_better else "lower"
     first = (type(scenario).__doc__ or scenario.name).strip().splitlines()[0].rstrip(".")
@@ -54,7 +54,9 @@ REGISTRY: dict[str, EnvEntry] = {
 SCENARIO_IDS: dict[str, str] = {entry.env_cls.scenario.name: env_id for env_id, entry in REGISTRY.items()}
 
 
-def register(env_id: str, scenario: Scenario | type[Scenario], *, summary: str | None = None, **defaults: Any) -> None:
+def register(
+    env_id: str, scenario: Scenario[Any] | type[Scenario[Any]], *, summary: str | None = None, **defaults: Any
+) -> None:
     """Register a scenario under ``env_id`` with PettingZoo, Gymnasium and :func:`make`.
 
     Args:
@@ -109,7 +111,7 @@ def deregister(env_id: str) -> None:
         del pz_registry[env_id]
 
 
-def get_scenario(env_id: str) -> Scenario:
+def get_scenario(env_id: str) -> Scenario[Any]:
     """The scenario object of a registered id or short scenario name (``"tracking"``)."""
     return REGISTRY[resolve_id(env_id)].env_cls.scenario
 

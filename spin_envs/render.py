@@ -91,7 +91,7 @@ class Renderer:
         img += a * colour.astype(np.float32)
 
     def frame(
-        self, positions: NDArray[np.float64], targets: NDArray[np.float64], scenario: Scenario
+        self, positions: NDArray[np.float64], targets: NDArray[np.float64], scenario: Scenario[Any]
     ) -> NDArray[np.uint8]:
         """Render one frame ``(size, size, 3)`` uint8; the targets' colour follows ``scenario.target_kind``.
 

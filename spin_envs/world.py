@@ -47,7 +47,8 @@ class Stress:
     def stream_key(self, seed: int | None) -> np.uint64:
         """The layer's stream key for a reset with ``seed`` (``None``: fresh OS entropy)."""
         sequence = np.random.SeedSequence(seed, spawn_key=(self.spawn_key,))
-        return sequence.generate_state(1, np.uint64)[0]
+        key: np.uint64 = sequence.generate_state(1, np.uint64)[0]
+        return key
 
 
 class BatchedWorld:
@@ -70,7 +71,7 @@ class BatchedWorld:
     """
 
     def __init__(
-        self, scenario: Scenario, config: WorldConfig, num_envs: int = 1, stress: Sequence[Stress] = ()
+        self, scenario: Scenario[Any], config: WorldConfig, num_envs: int = 1, stress: Sequence[Stress] = ()
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs={num_envs!r} is invalid: expected an integer >= 1")

@@ -28,7 +28,7 @@ from spin_envs.env import SwarmEnv
 from spin_envs.world import Stress, apply_stress
 
 
-class _ObservationStress(BaseParallelWrapper):
+class _ObservationStress(BaseParallelWrapper):  # type: ignore[misc]  # pettingzoo ships no type information
     """Common machinery: the stream key and counter, and the per-observation transform."""
 
     kind: ClassVar[str]
@@ -52,7 +52,8 @@ class _ObservationStress(BaseParallelWrapper):
         self._base.max_cycles = value
 
     def state(self) -> NDArray[np.float32]:
-        return self.env.state()
+        result: NDArray[np.float32] = self.env.state()
+        return result
 
     def _apply(self, observations: dict[str, NDArray[np.float32]]) -> dict[str, NDArray[np.float32]]:
         if not observations:
@@ -73,13 +74,17 @@ class _ObservationStress(BaseParallelWrapper):
         self._key = self.stress.stream_key(seed)
         self._counter = 0
 
-    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, NDArray[np.float32]], dict[str, Any]]:
         if seed is not None:
             self.seed_stress(seed)
         obs, infos = self.env.reset(seed=seed, options=options)
         return self._apply(obs), infos
 
-    def step(self, actions: dict[str, Any]):
+    def step(
+        self, actions: dict[str, Any]
+    ) -> tuple[dict[str, NDArray[np.float32]], dict[str, Any], dict[str, Any], dict[str, Any], dict[str, Any]]:
         obs, rewards, terms, truncs, infos = self.env.step(actions)
         return self._apply(obs), rewards, terms, truncs, infos
 

@@ -120,7 +120,8 @@ class Scenario(Generic[C]):
             task: Each entry of :meth:`sample_task` stacked along a new leading axis ``E``.
             t: Step of each copy.
         """
-        return task["targets"]
+        result: FloatArray = task["targets"]
+        return result
 
     # ----------------------------------------------------------- scoring
     def task_metric(self, positions: FloatArray, targets: FloatArray, cfg: C) -> FloatArray:
@@ -142,7 +143,8 @@ class Scenario(Generic[C]):
         to its nearest target and ``D`` their mean: the mean over agents is exactly ``R``.
         """
         d = self.task_distances(positions, targets, cfg)
-        return team_reward[:, None] + (d.mean(axis=1, keepdims=True) - d) / (10.0 * cfg.scale)
+        result: FloatArray = team_reward[:, None] + (d.mean(axis=1, keepdims=True) - d) / (10.0 * cfg.scale)
+        return result
 
     # -------------------------------------------------------- controllers
     def lattice(self, cfg: C, points_per_axis: int | None = None) -> FloatArray:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from spin_envs.config import CoverageConfig
@@ -34,7 +36,8 @@ def spatial_entropy(positions: FloatArray, arena_size: float, bins: int = ENTROP
     # own cell; c/N = 1 when all share one), where −Σ p ln p would be off by rounding.
     safe = np.where(counts > 0, counts, 1.0)
     entropy = np.log(n) - np.sum((counts / n) * np.log(safe), axis=1)
-    return np.maximum(entropy, 0.0) / np.log(bins * bins)
+    result: FloatArray = np.maximum(entropy, 0.0) / np.log(bins * bins)
+    return result
 
 
 class Coverage(Scenario[CoverageConfig]):
@@ -74,7 +77,8 @@ class Coverage(Scenario[CoverageConfig]):
     def lloyd_cost(self, positions: FloatArray, cfg: CoverageConfig) -> FloatArray:
         """Lloyd coverage cost ``H`` ``(E,)``: mean squared lattice-to-nearest-agent distance."""
         first, _, _ = nearest_two(self.lattice(cfg), positions)
-        return first.mean(axis=1)
+        result: FloatArray = first.mean(axis=1)
+        return result
 
     def reward(self, positions: FloatArray, targets: FloatArray, cfg: CoverageConfig) -> FloatArray:
         return -np.sqrt(self.lloyd_cost(positions, cfg)) / (10.0 * cfg.scale)
@@ -92,7 +96,8 @@ class Coverage(Scenario[CoverageConfig]):
         flat = owner + n * np.arange(e)[:, None]
         gain = np.bincount(flat.ravel(), weights=(second - first).ravel(), minlength=e * n).reshape(e, n)
         h_without = h[:, None] + gain / len(lattice)
-        return (np.sqrt(h_without) - np.sqrt(h)[:, None]) / (10.0 * cfg.scale)  # R − R_{−i} >= 0
+        result: FloatArray = (np.sqrt(h_without) - np.sqrt(h)[:, None]) / (10.0 * cfg.scale)  # R − R_{−i} >= 0
+        return result
 
 
 class CoverageEnv(SwarmEnv):
@@ -101,6 +106,6 @@ class CoverageEnv(SwarmEnv):
     metadata = {**SwarmEnv.metadata, "name": "spin_coverage_v0"}
 
 
-def parallel_env(**kwargs):
+def parallel_env(**kwargs: Any) -> CoverageEnv:
     """Create the parallel env (PettingZoo convention)."""
     return CoverageEnv(**kwargs)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -74,13 +76,15 @@ class MultiGoal(Scenario[MultiGoalConfig]):
         return {"targets": cells[chosen] + jitter}
 
     def task_metric(self, positions: FloatArray, targets: FloatArray, cfg: MultiGoalConfig) -> FloatArray:
-        return nearest_distances(positions, targets).mean(axis=-1)
+        result: FloatArray = nearest_distances(positions, targets).mean(axis=-1)
+        return result
 
     def reward(self, positions: FloatArray, targets: FloatArray, cfg: MultiGoalConfig) -> FloatArray:
         dist, owner = nearest_points(positions, targets)  # one pass for the distance and the head-counts
         fair = positions.shape[1] / targets.shape[1]
         imbalance = np.abs(_counts(owner, targets.shape[1]) - fair).mean(axis=1) / fair
-        return -(dist.mean(axis=-1) + 5.0 * imbalance) / (10.0 * cfg.scale)
+        result: FloatArray = -(dist.mean(axis=-1) + 5.0 * imbalance) / (10.0 * cfg.scale)
+        return result
 
 
 class MultiGoalEnv(SwarmEnv):
@@ -89,6 +93,6 @@ class MultiGoalEnv(SwarmEnv):
     metadata = {**SwarmEnv.metadata, "name": "spin_multigoal_v0"}
 
 
-def parallel_env(**kwargs):
+def parallel_env(**kwargs: Any) -> MultiGoalEnv:
     """Create the parallel env (PettingZoo convention)."""
     return MultiGoalEnv(**kwargs)

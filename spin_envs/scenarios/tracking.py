@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -63,10 +65,12 @@ class Tracking(Scenario[TrackingConfig]):
         point = task["center"] + self._offset(task, t, cfg)
         # ndarray.clip in place: half the cost of np.clip on the tiny arrays of a step
         point.clip(cfg.clip_low * s, cfg.clip_high * s, out=point)
-        return point[..., None, :]
+        result: FloatArray = point[..., None, :]
+        return result
 
     def task_metric(self, positions: FloatArray, targets: FloatArray, cfg: TrackingConfig) -> FloatArray:
-        return nearest_distances(positions, targets).mean(axis=-1)
+        result: FloatArray = nearest_distances(positions, targets).mean(axis=-1)
+        return result
 
     def reward(self, positions: FloatArray, targets: FloatArray, cfg: TrackingConfig) -> FloatArray:
         return -self.task_metric(positions, targets, cfg) / (10.0 * cfg.scale)
@@ -78,6 +82,6 @@ class TrackingEnv(SwarmEnv):
     metadata = {**SwarmEnv.metadata, "name": "spin_tracking_v0"}
 
 
-def parallel_env(**kwargs):
+def parallel_env(**kwargs: Any) -> TrackingEnv:
     """Create the parallel env (PettingZoo convention)."""
     return TrackingEnv(**kwargs)

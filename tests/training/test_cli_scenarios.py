@@ -1,0 +1,46 @@
+"""``spin-mappo-train --scenario`` takes what the leaderboard takes: a short name, an id, ``module:id``."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+import spin_envs
+from mappo_training.cli import build_parser
+
+USER_DIR = Path(__file__).resolve().parents[1] / "envs"
+
+
+def _scenario(name: str, tmp_path: Path) -> str:
+    return build_parser().parse_args(["--scenario", name, "--out", str(tmp_path)]).scenario
+
+
+@pytest.mark.parametrize(("given", "short"), [("tracking", "tracking"), ("spin/MultiGoal-v0", "multi_goal")])
+def test_a_short_name_or_a_registered_id(given: str, short: str, tmp_path: Path) -> None:
+    assert _scenario(given, tmp_path) == short
+
+
+def test_module_colon_id_registers_a_scenario_of_ones_own(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(USER_DIR)  # the command puts the current directory on sys.path for the module
+    monkeypatch.setattr(sys, "path", list(sys.path))
+    monkeypatch.delitem(sys.modules, "user_scenario", raising=False)
+    try:
+        assert _scenario("user_scenario:user/Ring-v0", tmp_path) == "ring"
+    finally:
+        spin_envs.deregister("user/Ring-v0")
+        sys.modules.pop("user_scenario", None)
+
+
+@pytest.mark.parametrize(
+    ("given", "message"),
+    [("nowhere", "unknown scenario 'nowhere'"), ("no_such_module:x/Y-v0", "cannot import module 'no_such_module'")],
+)
+def test_a_bad_scenario_is_a_usage_error(
+    given: str, message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        _scenario(given, tmp_path)
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
