@@ -422,3 +422,58 @@ def test_a_public_result_on_the_end_of_the_fresh_interval_is_not_flagged() -> No
     assert row["flagged"] is False and row["side"] == ""
     (moved,) = verify.compare([{**r, "final": float(np.nextafter(10.0, 0.0))} for r in public], fresh)
     assert moved["flagged"] is True and moved["side"] == "better"  # a distance: lower is better
+
+
+# --- recorded starts: the horizon's two ends ---------------------------------------------------
+
+
+def test_a_recorded_start_replays_one_to_its_whole_horizon_only() -> None:
+    from leaderboard.starts import load_starts
+
+    start = load_starts("paper").get("tracking", 0)
+    whole = start.reset_options(start.steps)
+    assert whole["target_path"].shape[0] == start.steps + 1
+    assert start.reset_options(1)["target_path"].shape[0] == 2
+    for bad in (0, start.steps + 1):
+        message = f"steps={bad} is invalid for recorded start "
+        with pytest.raises(ValueError, match=re.escape(message) + r".*expected 1 … " + str(start.steps)):
+            start.reset_options(bad)
+
+
+# --- a policy process's reply: every length checked ---------------------------------------------
+
+
+def test_a_packed_reply_reads_back_exactly() -> None:
+    from leaderboard.host import pack, unpack
+
+    arrays = {"actions": np.arange(15.0).reshape(3, 5), "empty": np.zeros((0, 5))}
+    header, back = unpack(pack({"op": "act"}, arrays))
+    assert header == {"op": "act"}
+    assert set(back) == set(arrays) and all(np.array_equal(back[k], arrays[k]) for k in arrays)
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda b: b[:-8], "the arrays are shorter than their header says"),
+        (lambda b: b[:-1], "the arrays are shorter than their header says"),
+        (lambda b: b + b"\0", "trailing bytes after the arrays"),
+        (lambda b: b + b"\0" * 8, "trailing bytes after the arrays"),
+    ],
+)
+def test_a_reply_of_the_wrong_length_is_refused(edit: Any, message: str) -> None:
+    from leaderboard.host import pack, unpack
+
+    with pytest.raises(ValueError, match=re.escape(message)):
+        unpack(edit(pack({"op": "act"}, {"actions": np.ones((3, 5))})))
+
+
+@pytest.mark.parametrize("shape", [[-1, 5], [2**31, 1], [3, "5"], [3.0, 5]])
+def test_a_reply_with_an_impossible_shape_is_refused(shape: list[Any]) -> None:
+    import json
+
+    from leaderboard.host import unpack
+
+    head = json.dumps({"arrays": [["actions", shape]]}).encode()
+    with pytest.raises(ValueError, match=re.escape(f"bad array entry {['actions', shape]!r}")):
+        unpack(len(head).to_bytes(4, "little") + head + b"\0" * 120)
