@@ -113,12 +113,17 @@ def check_reset_options(
     if "positions" in options:
         pos = _points("positions", options["positions"], (n, 2), cfg, inside=True)
         if n >= 2 and cfg.min_distance > 0:
-            close = cKDTree(pos).query_pairs(cfg.min_distance - OVERLAP_TOLERANCE, output_type="ndarray")
+            threshold = cfg.min_distance - OVERLAP_TOLERANCE
+            # query_pairs includes its radius and measures in its own way: ask a hair wider, then
+            # keep the pairs strictly closer than the threshold by the distance the message shows.
+            close = cKDTree(pos).query_pairs(threshold * (1 + 1e-9), output_type="ndarray")
+            gaps = np.hypot(*(pos[close[:, 0]] - pos[close[:, 1]]).T) if len(close) else np.empty(0)
+            close = close[gaps < threshold] if len(close) else close
             if len(close):
                 i, j = (int(v) for v in close[np.lexsort((close[:, 1], close[:, 0]))][0])
                 d = math.dist(pos[i], pos[j])
                 raise ValueError(
-                    f"options['positions'] has overlapping bodies: agent_{i} and agent_{j} are {d:.6g} apart, "
+                    f"options['positions'] has overlapping bodies: agent_{i} and agent_{j} are {d:.9g} apart, "
                     f"expected at least 2·body_radius = {cfg.min_distance}"
                 )
         out["positions"] = pos

@@ -73,7 +73,7 @@ class PolicyContext:
     @classmethod
     def from_env(cls, env: Any) -> PolicyContext:
         """Read the context from a spin_envs env (parallel, wrapped or Gymnasium view)."""
-        base = env.unwrapped
+        base = getattr(env, "unwrapped", env)
         if not hasattr(base, "scenario_name"):
             base = getattr(getattr(base, "parallel_env", None), "unwrapped", base)
         if not hasattr(base, "scenario_name"):

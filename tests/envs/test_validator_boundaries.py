@@ -138,11 +138,24 @@ def test_bodies_exactly_two_radii_apart_are_a_valid_start(gap: float) -> None:
     np.testing.assert_array_equal(env.positions, start)
 
 
+def test_bodies_exactly_at_the_tolerance_are_a_valid_start_and_one_step_closer_are_not() -> None:
+    """The overlap threshold itself, ``2r − 1e−6``, is accepted; one float step closer is refused."""
+    threshold = 4.0 - 1e-6
+    start = _line()
+    start[0], start[1] = [0.0, 50.0], [threshold, 50.0]  # from the wall, so the gap is exactly the threshold
+    env = spin_envs.make("tracking").unwrapped
+    env.reset(seed=0, options={"positions": start})
+    np.testing.assert_array_equal(env.positions, start)
+    start[1] = [down(threshold), 50.0]
+    with pytest.raises(ValueError, match=re.escape("overlapping bodies: agent_0 and agent_1 are 3.999999 apart")):
+        env.reset(seed=0, options={"positions": start})
+
+
 def test_bodies_closer_than_the_tolerance_are_refused_with_the_pair() -> None:
     start = _line()
     start[3] = start[2] + [4.0 - 2e-6, 0.0]
     message = (
-        "options['positions'] has overlapping bodies: agent_2 and agent_3 are 4 apart, "
+        "options['positions'] has overlapping bodies: agent_2 and agent_3 are 3.999998 apart, "
         "expected at least 2·body_radius = 4.0"
     )
     with pytest.raises(ValueError, match=exactly(message)):

@@ -79,6 +79,8 @@ def test_construction_guards(ctx: PolicyContext) -> None:
 
     with pytest.raises(TypeError, match=exactly("expected a spin_envs environment, got Foreign")):
         PolicyContext.from_env(Foreign())
+    with pytest.raises(TypeError, match=exactly("expected a spin_envs environment, got object")):
+        PolicyContext.from_env(object())  # no .unwrapped at all: the same error, not an AttributeError
     names = spin_envs.scenario_names()
     with pytest.raises(
         ValueError, match=exactly(f"scenario='soccer' is invalid: expected one of {names} or a registered id")
