@@ -8,6 +8,7 @@ from typing import Any
 
 import pytest
 
+import spin_envs
 from mappo_training.config import TrainConfig
 
 BELOW_ONE = math.nextafter(1.0, 0.0)
@@ -19,7 +20,8 @@ ABOVE_ONE = math.nextafter(1.0, 2.0)
     [
         (
             {"scenario": "soccer"},
-            "scenario='soccer' is invalid: expected one of ['tracking', 'coverage', 'multi_goal']",
+            # the registry as it is when the check runs: other tests register scenarios of their own
+            "scenario='soccer' is invalid: expected one of {names}",
         ),
         ({"n_agents": 0}, "n_agents=0 is invalid: expected an integer >= 1"),
         ({"n_agents": True}, "n_agents=True is invalid: expected an integer >= 1"),
@@ -56,6 +58,7 @@ ABOVE_ONE = math.nextafter(1.0, 2.0)
 )
 def test_out_of_range_fields_are_refused_with_the_exact_message(changes: dict[str, Any], message: str) -> None:
     base = {"minibatch_frames": 10} if "n_envs" in changes else {}
+    message = message.replace("{names}", str(spin_envs.scenario_names()))
     with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
         TrainConfig(**{**base, **changes})
 
