@@ -18,9 +18,11 @@ import pytest
 from scipy.stats import binom
 
 import spin_envs
-from leaderboard import metrics as M
-from leaderboard import safety, stats, verify
+from leaderboard import stats
 from leaderboard.evaluate import RECORD_METRICS, PolicyError, Rollout, record_problem, rollout, score
+from leaderboard.evaluation import metrics as M
+from leaderboard.evaluation import safety
+from leaderboard.studies import verify
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")  # rliable's dependencies warn on import
@@ -302,7 +304,7 @@ def test_positive_flags_accept_their_smallest_value_and_refuse_zero() -> None:
 
 
 def test_the_paper_arena_needs_at_least_one_agent() -> None:
-    from leaderboard.arena import paper_arena_size
+    from leaderboard.evaluation.arena import paper_arena_size
 
     assert paper_arena_size(1) == pytest.approx(100.0 * math.sqrt(0.1))
     assert paper_arena_size(10) == 100.0
@@ -314,7 +316,7 @@ def test_the_paper_arena_needs_at_least_one_agent() -> None:
 @pytest.mark.parametrize("scenario", ["tracking", "coverage", "multi_goal"])
 @pytest.mark.parametrize("n_agents", [50, 400])
 def test_the_smallest_arena_is_where_the_config_starts_refusing(scenario: str, n_agents: int) -> None:
-    from leaderboard.arena import check_fits, smallest_arena
+    from leaderboard.evaluation.arena import check_fits, smallest_arena
 
     side = smallest_arena(scenario, n_agents)
     check_fits(scenario, n_agents, side * (1 + 1e-9), "--arena-size")  # just above: accepted
@@ -333,7 +335,7 @@ def _joint(value: float, dtype: Any = np.float64) -> dict[str, np.ndarray]:
 
 @pytest.mark.parametrize("dtype", [np.float64, object], ids=["one-conversion", "per-agent"])
 def test_actions_exactly_at_the_tolerance_pass_and_one_step_beyond_fail(dtype: Any) -> None:
-    from leaderboard.factories import ACTION_TOL, check_actions
+    from leaderboard.sandbox.factories import ACTION_TOL, check_actions
 
     agents = ["agent_0", "agent_1", "agent_2"]
     for ok in (1.0 + ACTION_TOL, -ACTION_TOL, 0.0, 1.0):
@@ -361,14 +363,14 @@ _KEY = {"scenario": "tracking", "policy": "apf", "n_agents": 10, "seed": 0, "ste
     ],
 )
 def test_episode_keys_refuse_fields_of_the_wrong_type(field: str, value: Any, message: str) -> None:
-    from leaderboard.store import episode_key
+    from leaderboard.storage.store import episode_key
 
     with pytest.raises(ValueError, match=re.escape(message)):
         episode_key({**_KEY, field: value})
 
 
 def test_episode_keys_normalise_numbers_and_defaults() -> None:
-    from leaderboard.store import episode_key
+    from leaderboard.storage.store import episode_key
 
     plain = episode_key(_KEY)
     assert plain == ("tracking", "apf", 10, 0, 120, 0.0, 0.0, None, None, None, None)
@@ -428,7 +430,7 @@ def test_a_public_result_on_the_end_of_the_fresh_interval_is_not_flagged() -> No
 
 
 def test_a_recorded_start_replays_one_to_its_whole_horizon_only() -> None:
-    from leaderboard.starts import load_starts
+    from leaderboard.evaluation.starts import load_starts
 
     start = load_starts("paper").get("tracking", 0)
     whole = start.reset_options(start.steps)
@@ -444,7 +446,7 @@ def test_a_recorded_start_replays_one_to_its_whole_horizon_only() -> None:
 
 
 def test_a_packed_reply_reads_back_exactly() -> None:
-    from leaderboard.host import pack, unpack
+    from leaderboard.sandbox.host import pack, unpack
 
     arrays = {"actions": np.arange(15.0).reshape(3, 5), "empty": np.zeros((0, 5))}
     header, back = unpack(pack({"op": "act"}, arrays))
@@ -462,7 +464,7 @@ def test_a_packed_reply_reads_back_exactly() -> None:
     ],
 )
 def test_a_reply_of_the_wrong_length_is_refused(edit: Any, message: str) -> None:
-    from leaderboard.host import pack, unpack
+    from leaderboard.sandbox.host import pack, unpack
 
     with pytest.raises(ValueError, match=re.escape(message)):
         unpack(edit(pack({"op": "act"}, {"actions": np.ones((3, 5))})))
@@ -472,7 +474,7 @@ def test_a_reply_of_the_wrong_length_is_refused(edit: Any, message: str) -> None
 def test_a_reply_with_an_impossible_shape_is_refused(shape: list[Any]) -> None:
     import json
 
-    from leaderboard.host import unpack
+    from leaderboard.sandbox.host import unpack
 
     head = json.dumps({"arrays": [["actions", shape]]}).encode()
     with pytest.raises(ValueError, match=re.escape(f"bad array entry {['actions', shape]!r}")):
