@@ -52,7 +52,7 @@ def split_faults(faults: FaultConfig | None, options: dict[str, Any]) -> tuple[F
     return dataclasses.replace(start, **levels), {k: v for k, v in options.items() if k not in names}
 
 
-class SwarmEnv(ParallelEnv):
+class SwarmEnv(ParallelEnv):  # type: ignore[misc]  # pettingzoo ships no type information
     """A swarm of ``N`` point agents in ``[0, L]²`` (see docs/envs.md); one subclass per scenario.
 
     Args:
@@ -70,7 +70,7 @@ class SwarmEnv(ParallelEnv):
         "name": "swarm_v0",
         "is_parallelizable": True,
     }
-    scenario: Scenario
+    scenario: Scenario[Any]
 
     def __init__(
         self,
@@ -103,7 +103,7 @@ class SwarmEnv(ParallelEnv):
         # One empty info dict shared by every agent: nothing writes into it.
         self._empty_info: dict[str, Any] = {}
         # The step's constant dicts, copied rather than rebuilt: a copy of a dict skips the
-        # hashing and insertion of N keys (about 7x faster at N = 10,000).
+        # hashing and insertion of N keys, which dominates a step of a large swarm.
         every = self.possible_agents
         self._flag_dicts = {flag: dict.fromkeys(every, flag) for flag in (False, True)}
         self._info_dict = dict.fromkeys(every, self._empty_info)
@@ -152,17 +152,20 @@ class SwarmEnv(ParallelEnv):
     @property
     def positions(self) -> FloatArray:
         """True positions ``(N, 2)`` (a copy)."""
-        return self.world.positions[0].copy()
+        result: FloatArray = self.world.positions[0].copy()
+        return result
 
     @property
     def velocities(self) -> FloatArray:
         """True velocities ``(N, 2)`` (a copy)."""
-        return self.world.velocities[0].copy()
+        result: FloatArray = self.world.velocities[0].copy()
+        return result
 
     @property
     def targets(self) -> FloatArray:
         """True targets ``(M, 2)`` at the current step (a copy)."""
-        return self.world.targets[0].copy()
+        result: FloatArray = self.world.targets[0].copy()
+        return result
 
     @property
     def timestep(self) -> int:
@@ -182,7 +185,8 @@ class SwarmEnv(ParallelEnv):
     @property
     def alive(self) -> NDArray[np.bool_]:
         """``(N,)`` True for the agents that have not failed (indexed like :attr:`possible_agents`)."""
-        return self.world.alive[0]
+        alive: NDArray[np.bool_] = self.world.alive[0]
+        return alive
 
     def failed_fraction(self) -> float:
         """Fraction of the swarm that has failed so far (0 without attrition)."""
@@ -190,10 +194,13 @@ class SwarmEnv(ParallelEnv):
 
     def state(self) -> NDArray[np.float32]:
         """Global state: positions (2N), velocities (2N), targets (2M), ``t / max_cycles``."""
-        return self.world.state()[0]
+        result: NDArray[np.float32] = self.world.state()[0]
+        return result
 
     # ------------------------------------------------------------------ reset
-    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, NDArray[np.float32]], dict[str, dict[str, Any]]]:
         """Start an episode; see :meth:`reset_arrays` for ``options``.
 
         Returns:
@@ -217,10 +224,19 @@ class SwarmEnv(ParallelEnv):
                 phase; ``target_path`` replays a recorded target path. Unknown keys are
                 ignored with a ``UserWarning``.
         """
-        return self.world.reset(np.zeros(1, np.int64), [seed], [options])[0]
+        result: NDArray[np.float32] = self.world.reset(np.zeros(1, np.int64), [seed], [options])[0]
+        return result
 
     # ------------------------------------------------------------------- step
-    def step(self, actions: dict[str, Any]):
+    def step(
+        self, actions: dict[str, Any]
+    ) -> tuple[
+        dict[str, NDArray[np.float32]],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
         """Advance every agent one step.
 
         Args:
@@ -252,7 +268,15 @@ class SwarmEnv(ParallelEnv):
             self._live = frozenset()
         return observations, rewards, terminations, truncations, infos
 
-    def _step_dicts(self, obs: NDArray[np.float32], reward: float, truncated: bool):
+    def _step_dicts(
+        self, obs: NDArray[np.float32], reward: float, truncated: bool
+    ) -> tuple[
+        dict[str, NDArray[np.float32]],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
         """The step's dicts under attrition: keyed by the agents live before the step; those
         that failed in it are terminated and leave :attr:`agents`."""
         before = self.agents
@@ -366,7 +390,8 @@ class SwarmEnv(ParallelEnv):
         if mode == "human":
             self._renderer.show(frame, self.metadata["render_fps"])
             return None
-        return frame
+        result: NDArray[np.uint8] | None = frame
+        return result
 
     def close(self) -> None:
         if self._renderer is not None:

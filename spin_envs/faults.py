@@ -35,7 +35,8 @@ SPAWN_KEYS = {"attrition_rate": 3, "stuck_rate": 4, "byzantine_rate": 5, "link_l
 
 def stream_key(spawn_key: int, seed: int | None) -> np.uint64:
     """A stream key for a reset with ``seed`` (``None``: fresh OS entropy)."""
-    return np.random.SeedSequence(seed, spawn_key=(spawn_key,)).generate_state(1, np.uint64)[0]
+    key: np.uint64 = np.random.SeedSequence(seed, spawn_key=(spawn_key,)).generate_state(1, np.uint64)[0]
+    return key
 
 
 class FaultState:
@@ -95,7 +96,9 @@ class FaultState:
             kernels.draw_shifts(np.ascontiguousarray(self.keys[2, copies]), counters, f.byzantine_rate, size, out3)
             self.shift[copies] = out3
 
-    def hold(self, actions: NDArray[np.float64], velocities: NDArray[np.float64], t: NDArray[np.int64]):
+    def hold(
+        self, actions: NDArray[np.float64], velocities: NDArray[np.float64], t: NDArray[np.int64]
+    ) -> NDArray[np.float64]:
         """The actions of a step from ``t`` ``(E,)``, with failed and stuck agents' zeroed (a new array if changed).
 
         Failed agents' velocities are set to 0 in place, so that they stop where they are.

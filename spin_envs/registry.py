@@ -37,7 +37,7 @@ class EnvEntry:
     defaults: dict[str, Any] = field(default_factory=dict)
 
 
-def _summary(scenario: Scenario) -> str:
+def _summary(scenario: Scenario[Any]) -> str:
     metric = scenario.metric
     better = "higher" if metric.higher_is_better else "lower"
     first = (type(scenario).__doc__ or scenario.name).strip().splitlines()[0].rstrip(".")
@@ -54,7 +54,9 @@ REGISTRY: dict[str, EnvEntry] = {
 SCENARIO_IDS: dict[str, str] = {entry.env_cls.scenario.name: env_id for env_id, entry in REGISTRY.items()}
 
 
-def register(env_id: str, scenario: Scenario | type[Scenario], *, summary: str | None = None, **defaults: Any) -> None:
+def register(
+    env_id: str, scenario: Scenario[Any] | type[Scenario[Any]], *, summary: str | None = None, **defaults: Any
+) -> None:
     """Register a scenario under ``env_id`` with PettingZoo, Gymnasium and :func:`make`.
 
     Args:
@@ -109,7 +111,7 @@ def deregister(env_id: str) -> None:
         del pz_registry[env_id]
 
 
-def get_scenario(env_id: str) -> Scenario:
+def get_scenario(env_id: str) -> Scenario[Any]:
     """The scenario object of a registered id or short scenario name (``"tracking"``)."""
     return REGISTRY[resolve_id(env_id)].env_cls.scenario
 
@@ -168,19 +170,6 @@ def make(
     return env
 
 
-def make_vec(env_id: str, num_envs: int = 1, **kwargs: Any) -> Any:
-    """Create the batched Gymnasium vector env of ``num_envs`` copies (:class:`~spin_envs.vector.SwarmVectorEnv`).
-
-    Args:
-        env_id: A registered id or a short scenario name.
-        num_envs: Number of copies ``E``.
-        **kwargs: ``noise_sigma``, ``dropout_rate``, ``autoreset_mode`` and config fields.
-    """
-    from spin_envs.vector import SwarmVectorEnv
-
-    return SwarmVectorEnv(env_id, num_envs=num_envs, **kwargs)
-
-
 def make_centralized(env_id: str, **kwargs: Any) -> Any:
     """Gymnasium entry point: a :class:`~spin_envs.gym_view.CentralizedSwarmEnv` over :func:`make`."""
     from spin_envs.gym_view import CentralizedSwarmEnv
@@ -215,14 +204,10 @@ def register_all() -> None:
             gymnasium.register(
                 id=env_id,
                 entry_point="spin_envs.registry:make_centralized",
-                vector_entry_point="spin_envs.registry:_vector_entry",
+                vector_entry_point="spin_envs.vector:make_vec",
                 kwargs={"env_id": env_id},
             )
 
 
 def _parallel_entry(env_id: str, **kwargs: Any) -> Any:
     return make(env_id, **kwargs)
-
-
-def _vector_entry(env_id: str, num_envs: int = 1, **kwargs: Any) -> Any:
-    return make_vec(env_id, num_envs=num_envs, **kwargs)

@@ -48,7 +48,8 @@ class Stress:
     def stream_key(self, seed: int | None) -> np.uint64:
         """The layer's stream key for a reset with ``seed`` (``None``: fresh OS entropy)."""
         sequence = np.random.SeedSequence(seed, spawn_key=(self.spawn_key,))
-        return sequence.generate_state(1, np.uint64)[0]
+        key: np.uint64 = sequence.generate_state(1, np.uint64)[0]
+        return key
 
 
 class BatchedWorld:
@@ -79,7 +80,7 @@ class BatchedWorld:
 
     def __init__(
         self,
-        scenario: Scenario,
+        scenario: Scenario[Any],
         config: WorldConfig,
         num_envs: int = 1,
         stress: Sequence[Stress] = (),
@@ -99,7 +100,7 @@ class BatchedWorld:
         self.t = np.zeros(e, np.int64)
         self.obs = np.zeros((e, n, self.obs_dim), np.float32)
         self.needs_reset = np.ones(e, bool)
-        self.terminated = np.zeros(e, bool)
+        self.terminated: NDArray[np.bool_] = np.zeros(e, bool)
         self.rngs: list[np.random.Generator | None] = [None] * e
         self.task: dict[str, NDArray[Any]] | None = None
         self._path: FloatArray | None = None  # (E, T + 1, M, 2) recorded target paths
@@ -246,7 +247,7 @@ class BatchedWorld:
             reward = np.asarray(self.scenario.reward(self.positions, self.targets, cfg), dtype=np.float64)
         truncated = self.t >= self.max_cycles
         if alive is not None:
-            self.terminated = ~alive.any(axis=1)
+            self.terminated = np.logical_not(alive.any(axis=1))
         if len(reset_idx):
             reward[reset_idx] = 0.0
             truncated[reset_idx] = False
@@ -308,7 +309,8 @@ class BatchedWorld:
 
     def failed_fraction(self) -> FloatArray:
         """``(E,)`` fraction of each copy's agents that have failed so far."""
-        return 1.0 - self.alive.mean(axis=1)
+        fraction: FloatArray = 1.0 - self.alive.mean(axis=1)
+        return fraction
 
     def task_metric(self) -> FloatArray:
         """``(E,)`` primary task metric of each copy's true state, over its surviving agents (NaN if none is left)."""

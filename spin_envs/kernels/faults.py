@@ -1,7 +1,7 @@
 """Fault draws and their effects on actions and observations, for every copy at once.
 
 Every draw is a pure function of a copy's stream key, its observation counter and an item
-number (:func:`~spin_envs.kernels.stress._uniform`, the stress layers' hash), so copy ``e``
+number (:func:`~spin_envs.kernels.stress.uniform`, the stress layers' hash), so copy ``e``
 of a batched world draws what a single env with the same key draws, whatever the others do.
 """
 
@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from spin_envs.kernels.grid import jit
-from spin_envs.kernels.stress import _uniform
+from spin_envs.kernels.stress import uniform
 
 #: Onset of a fault that never happens (no episode is this long).
 NEVER = np.iinfo(np.int64).max
@@ -32,9 +32,9 @@ def draw_onsets(keys, counters, rate, horizon, out):  # pragma: no cover - compi
     """
     for c in range(out.shape[0]):
         for i in range(out.shape[1]):
-            if _uniform(keys[c], counters[c], 2 * i) < rate:
+            if uniform(keys[c], counters[c], 2 * i) < rate:
                 # v < 1, but v·T may round up to T itself: the min keeps the step in range.
-                step = int(math.floor(_uniform(keys[c], counters[c], 2 * i + 1) * horizon))
+                step = int(math.floor(uniform(keys[c], counters[c], 2 * i + 1) * horizon))
                 out[c, i] = 1 + min(step, horizon - 1)
             else:
                 out[c, i] = NEVER
@@ -51,8 +51,8 @@ def draw_shifts(keys, counters, rate, size, out):  # pragma: no cover - compiled
     """
     for c in range(out.shape[0]):
         for i in range(out.shape[1]):
-            if _uniform(keys[c], counters[c], 2 * i) < rate:
-                angle = 2.0 * math.pi * _uniform(keys[c], counters[c], 2 * i + 1)
+            if uniform(keys[c], counters[c], 2 * i) < rate:
+                angle = 2.0 * math.pi * uniform(keys[c], counters[c], 2 * i + 1)
                 out[c, i, 0] = size * math.cos(angle)
                 out[c, i, 1] = size * math.sin(angle)
             else:
@@ -99,7 +99,7 @@ def lose_links(obs, keys, counters, rate, peer_start, mask_start):  # pragma: no
     for e in range(obs.shape[0]):
         for i in range(obs.shape[1]):
             for s in range(k):
-                if obs[e, i, mask_start + s] > 0.5 and _uniform(keys[e], counters[e], i * k + s) < rate:
+                if obs[e, i, mask_start + s] > 0.5 and uniform(keys[e], counters[e], i * k + s) < rate:
                     obs[e, i, peer_start + 2 * s] = 0.0
                     obs[e, i, peer_start + 2 * s + 1] = 0.0
                     obs[e, i, mask_start + s] = 0.0

@@ -120,18 +120,23 @@ class Scenario(Generic[C]):
             task: Each entry of :meth:`sample_task` stacked along a new leading axis ``E``.
             t: Step of each copy.
         """
-        return task["targets"]
+        result: FloatArray = task["targets"]
+        return result
 
     # ----------------------------------------------------------- scoring
     def task_metric(self, positions: FloatArray, targets: FloatArray, cfg: C) -> FloatArray:
         """The primary task metric ``(E,)`` of each copy's true state (see :attr:`metric`)."""
         raise NotImplementedError
 
-    def survivor_metric(self, positions: FloatArray, targets: FloatArray, alive: NDArray[np.bool_], cfg: C) -> FloatArray:
+    def survivor_metric(
+        self, positions: FloatArray, targets: FloatArray, alive: NDArray[np.bool_], cfg: C
+    ) -> FloatArray:
         """:meth:`task_metric` ``(E,)`` over each copy's surviving agents (``alive`` ``(E, N)``); NaN for none."""
         return over_survivors(self.task_metric, positions, targets, alive, cfg, np.nan)
 
-    def survivor_reward(self, positions: FloatArray, targets: FloatArray, alive: NDArray[np.bool_], cfg: C) -> FloatArray:
+    def survivor_reward(
+        self, positions: FloatArray, targets: FloatArray, alive: NDArray[np.bool_], cfg: C
+    ) -> FloatArray:
         """:meth:`reward` ``(E,)`` over each copy's surviving agents; 0 for a copy with none left."""
         return over_survivors(self.reward, positions, targets, alive, cfg, 0.0)
 
@@ -150,7 +155,8 @@ class Scenario(Generic[C]):
         to its nearest target and ``D`` their mean: the mean over agents is exactly ``R``.
         """
         d = self.task_distances(positions, targets, cfg)
-        return team_reward[:, None] + (d.mean(axis=1, keepdims=True) - d) / (10.0 * cfg.scale)
+        result: FloatArray = team_reward[:, None] + (d.mean(axis=1, keepdims=True) - d) / (10.0 * cfg.scale)
+        return result
 
     # -------------------------------------------------------- controllers
     def lattice(self, cfg: C, points_per_axis: int | None = None) -> FloatArray:
