@@ -309,7 +309,7 @@ class BatchedWorld:
 
     def failed_fraction(self) -> FloatArray:
         """``(E,)`` fraction of each copy's agents that have failed so far."""
-        fraction: FloatArray = 1.0 - self.alive.mean(axis=1)
+        fraction: FloatArray = np.logical_not(self.alive).mean(axis=1)
         return fraction
 
     def task_metric(self) -> FloatArray:
