@@ -90,7 +90,9 @@ class BatchedSwarmEnv(EnvBase):
         seed: Base of the per-episode seeds (``None``: unseeded generators).
         agent_credit: Give each agent its own share of the team reward (see the module doc).
         coverage_credit: Coverage's credit, ``"difference"`` or ``"centroid"``.
-        **overrides: Scenario config fields (``n_agents=…``).
+        **overrides: Scenario config fields (``n_agents=…``) and fault levels (``attrition_rate=…``);
+            under attrition a copy whose agents have all failed is terminated, and a failed
+            agent's observation row is zeros (its actions are ignored).
     """
 
     def __init__(
@@ -116,7 +118,7 @@ class BatchedSwarmEnv(EnvBase):
         # A one-copy env describes the spaces; the copies themselves live in ``world``.
         self.template: SwarmEnv = spin_envs.make(scenario, **overrides).unwrapped
         base = self.template
-        self.world = BatchedWorld(base.scenario, base.config, n_envs)
+        self.world = BatchedWorld(base.scenario, base.config, n_envs, faults=base.world.faults)
         self.scenario_name = base.scenario_name
         self.n_envs = n_envs
         self.n_agents = base.config.n_agents
@@ -210,6 +212,7 @@ class BatchedSwarmEnv(EnvBase):
         else:
             reward = np.repeat(team_reward.astype(np.float32)[:, None], self.n_agents, axis=1)
         trunc = torch.from_numpy(truncated.copy()).unsqueeze(-1)
+        term = torch.from_numpy(self.world.terminated.copy()).unsqueeze(-1)
         return TensorDict(
             {
                 "agents": TensorDict(
@@ -217,8 +220,8 @@ class BatchedSwarmEnv(EnvBase):
                     batch_size=(self.n_envs, self.n_agents),
                 ),
                 "state": torch.from_numpy(self.world.state()),
-                "done": trunc.clone(),
-                "terminated": torch.zeros_like(trunc),
+                "done": trunc | term,
+                "terminated": term,
                 "truncated": trunc,
             },
             batch_size=self.batch_size,

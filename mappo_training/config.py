@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import spin_envs
-from spin_envs.config import require
+from spin_envs.config import FaultConfig, require
 
 #: The trainer's evaluation seeds. Training seeds are >= 10**6, so they never meet these nor the
 #: leaderboard's seeds (0 … 4).
@@ -65,6 +65,22 @@ class TrainConfig:
 
     max_cycles: int = 120
     """Episode horizon (the env's ``max_cycles``)."""
+
+    attrition_rate: float = 0.0
+    """Fault of the training env (``spin_envs.config.FaultConfig``): probability that an agent fails
+    permanently during an episode. Evaluation during training stays on the plain env."""
+
+    stuck_rate: float = 0.0
+    """Fault of the training env: probability that an agent's actuators stall during an episode."""
+
+    byzantine_rate: float = 0.0
+    """Fault of the training env: probability that an agent reports a displaced position to its peers."""
+
+    obs_delay: int = 0
+    """Fault of the training env: every observation is this many steps old."""
+
+    link_loss: float = 0.0
+    """Fault of the training env: probability that each peer slot of an observation is lost, per step."""
 
     ppo_epochs: int = 4
     """Passes of PPO over each collected batch."""
@@ -221,6 +237,12 @@ class TrainConfig:
             f"a non-empty tuple of integers in [0, {TRAIN_SEED_STRIDE})",
         )
         object.__setattr__(self, "eval_seeds", seeds)
+        self.faults.check_horizon(self.max_cycles)
+
+    @property
+    def faults(self) -> FaultConfig:
+        """The fault levels of the training env (validated: a bad level names itself and its range)."""
+        return FaultConfig(**{name: getattr(self, name) for name in FaultConfig.field_names()})
 
     @property
     def frames_per_batch(self) -> int:

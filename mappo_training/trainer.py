@@ -16,6 +16,7 @@ the loss). Outputs in ``out_dir``:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -106,6 +107,7 @@ class Trainer:
             coverage_credit=cfg.coverage_credit,
             n_agents=cfg.n_agents,
             max_cycles=cfg.max_cycles,
+            **dataclasses.asdict(cfg.faults),
         )
         self.env_info = env_info_of(self.env.template)
         self.actor_net = actor_net(

@@ -10,7 +10,7 @@ as centralised single-agent views (``gymnasium.make(id)``) and as batched vector
 from __future__ import annotations
 
 from spin_envs import wrappers
-from spin_envs.config import CoverageConfig, MultiGoalConfig, TrackingConfig, WorldConfig
+from spin_envs.config import CoverageConfig, FaultConfig, MultiGoalConfig, TrackingConfig, WorldConfig
 from spin_envs.core import ACTION_NAMES, build_observations, observation_layout
 from spin_envs.env import SwarmEnv
 from spin_envs.registry import (
@@ -45,6 +45,7 @@ __all__ = [
     "BatchedWorld",
     "CoverageConfig",
     "CoverageEnv",
+    "FaultConfig",
     "MetricInfo",
     "MultiGoalConfig",
     "MultiGoalEnv",
