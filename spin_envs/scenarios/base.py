@@ -252,6 +252,14 @@ def over_survivors(
     return out
 
 
+def survivor_mean(values: FloatArray, alive: NDArray[np.bool_], empty: float = np.nan) -> FloatArray:
+    """Mean ``(E,)`` of ``values`` ``(E, N)`` over each copy's surviving agents (``empty`` for a copy with none)."""
+    counts = alive.sum(axis=1)
+    result: FloatArray = (values * alive).sum(axis=1) / np.maximum(counts, 1)
+    result[counts == 0] = empty
+    return result
+
+
 def stack_tasks(tasks: list[Task]) -> Task:
     """Stack per-copy tasks (same keys) into one task with a leading ``E`` axis per entry."""
     return {key: np.stack([np.asarray(t[key]) for t in tasks]) for key in tasks[0]}

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from spin_envs.config import CoverageConfig
 from spin_envs.env import SwarmEnv
@@ -15,7 +16,9 @@ from spin_envs.scenarios.base import COMMON_DOC, FloatArray, MetricInfo, Scenari
 ENTROPY_BINS = 10
 
 
-def spatial_entropy(positions: FloatArray, arena_size: float, bins: int = ENTROPY_BINS) -> FloatArray:
+def spatial_entropy(
+    positions: FloatArray, arena_size: float, bins: int = ENTROPY_BINS, alive: NDArray[np.bool_] | None = None
+) -> FloatArray:
     """Normalised Shannon entropy ``(E,)`` of each copy's occupancy histogram.
 
     The arena is cut into ``bins × bins`` equal cells; agent ``i`` lies in cell
@@ -27,11 +30,22 @@ def spatial_entropy(positions: FloatArray, arena_size: float, bins: int = ENTROP
         positions: ``(E, N, 2)``.
         arena_size: Side ``L`` of the arena.
         bins: Cells per axis.
+        alive: Optional ``(E, N)`` mask: the histogram of the surviving agents only (NaN for
+            a copy with none).
     """
-    e, n = positions.shape[0], positions.shape[1]
+    e = positions.shape[0]
+    n: Any = positions.shape[1] if alive is None else alive.sum(axis=1, keepdims=True)
     cell = np.clip(np.floor(positions * (bins / arena_size)).astype(np.int64), 0, bins - 1)
     flat = cell[..., 0] * bins + cell[..., 1] + (bins * bins) * np.arange(e)[:, None]
-    counts = np.bincount(flat.ravel(), minlength=e * bins * bins).reshape(e, bins * bins).astype(np.float64)
+    weights = None if alive is None else alive.ravel().astype(np.float64)
+    counts = np.bincount(flat.ravel(), weights=weights, minlength=e * bins * bins).reshape(e, bins * bins)
+    counts = counts.astype(np.float64)
+    if alive is not None:
+        some = np.maximum(n, 1)
+        entropy = np.log(some[:, 0]) - np.sum((counts / some) * np.log(np.where(counts > 0, counts, 1.0)), axis=1)
+        masked: FloatArray = np.maximum(entropy, 0.0) / np.log(bins * bins)
+        masked[n[:, 0] == 0] = np.nan
+        return masked
     # H = ln N − Σ (c/N) ln c: exact for the two extremes (ln c = 0 when every agent has its
     # own cell; c/N = 1 when all share one), where −Σ p ln p would be off by rounding.
     safe = np.where(counts > 0, counts, 1.0)
@@ -82,6 +96,25 @@ class Coverage(Scenario[CoverageConfig]):
 
     def reward(self, positions: FloatArray, targets: FloatArray, cfg: CoverageConfig) -> FloatArray:
         return -np.sqrt(self.lloyd_cost(positions, cfg)) / (10.0 * cfg.scale)
+
+    # Under attrition: one masked pass over every copy instead of one call per survivor count.
+    def survivor_metric(
+        self, positions: FloatArray, targets: FloatArray, alive: NDArray[np.bool_], cfg: CoverageConfig
+    ) -> FloatArray:
+        if alive.all():
+            return self.task_metric(positions, targets, cfg)
+        return spatial_entropy(positions, cfg.arena_size, alive=alive)
+
+    def survivor_reward(
+        self, positions: FloatArray, targets: FloatArray, alive: NDArray[np.bool_], cfg: CoverageConfig
+    ) -> FloatArray:
+        if alive.all():
+            return self.reward(positions, targets, cfg)
+        # A failed agent infinitely far away is nobody's nearest lattice point's agent.
+        away = np.where(alive[..., None], positions, np.inf)
+        reward = self.reward(away, targets, cfg)
+        result: FloatArray = np.where(alive.any(axis=1), reward, 0.0)
+        return result
 
     def agent_credit(
         self, positions: FloatArray, targets: FloatArray, team_reward: FloatArray, cfg: CoverageConfig

@@ -17,6 +17,7 @@ from spin_envs.scenarios.base import (
     Task,
     nearest_distances,
     nearest_points,
+    survivor_mean,
 )
 
 
@@ -30,10 +31,12 @@ def goal_counts(positions: FloatArray, goals: FloatArray) -> np.ndarray:
     return _counts(nearest_points(positions, goals)[1], goals.shape[1])
 
 
-def _counts(owner: NDArray[np.int64], m: int) -> NDArray[np.int64]:
-    """Head-counts ``(E, M)`` from each agent's nearest goal ``owner`` ``(E, N)``."""
+def _counts(owner: NDArray[np.int64], m: int, alive: NDArray[np.bool_] | None = None) -> NDArray[Any]:
+    """Head-counts ``(E, M)`` from each agent's nearest goal ``owner`` ``(E, N)`` (of the ``alive`` agents only)."""
     e = owner.shape[0]
-    return np.bincount((owner + m * np.arange(e)[:, None]).ravel(), minlength=e * m).reshape(e, m)
+    weights = None if alive is None else alive.ravel().astype(np.float64)
+    flat = (owner + m * np.arange(e)[:, None]).ravel()
+    return np.bincount(flat, weights=weights, minlength=e * m).reshape(e, m)
 
 
 class MultiGoal(Scenario[MultiGoalConfig]):
@@ -84,6 +87,27 @@ class MultiGoal(Scenario[MultiGoalConfig]):
         fair = positions.shape[1] / targets.shape[1]
         imbalance = np.abs(_counts(owner, targets.shape[1]) - fair).mean(axis=1) / fair
         result: FloatArray = -(dist.mean(axis=-1) + 5.0 * imbalance) / (10.0 * cfg.scale)
+        return result
+
+    # Under attrition: one masked pass over every copy instead of one call per survivor count.
+    def survivor_metric(
+        self, positions: FloatArray, targets: FloatArray, alive: NDArray[np.bool_], cfg: MultiGoalConfig
+    ) -> FloatArray:
+        if alive.all():
+            return self.task_metric(positions, targets, cfg)
+        return survivor_mean(nearest_distances(positions, targets), alive)
+
+    def survivor_reward(
+        self, positions: FloatArray, targets: FloatArray, alive: NDArray[np.bool_], cfg: MultiGoalConfig
+    ) -> FloatArray:
+        if alive.all():
+            return self.reward(positions, targets, cfg)
+        dist, owner = nearest_points(positions, targets)
+        survivors = alive.sum(axis=1)
+        fair = np.maximum(survivors, 1)[:, None] / targets.shape[1]
+        imbalance = np.abs(_counts(owner, targets.shape[1], alive) - fair).mean(axis=1) / fair[:, 0]
+        result: FloatArray = -(survivor_mean(dist, alive, empty=0.0) + 5.0 * imbalance) / (10.0 * cfg.scale)
+        result[survivors == 0] = 0.0
         return result
 
 

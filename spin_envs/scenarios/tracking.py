@@ -9,7 +9,15 @@ from numpy.typing import NDArray
 
 from spin_envs.config import TrackingConfig
 from spin_envs.env import SwarmEnv
-from spin_envs.scenarios.base import COMMON_DOC, FloatArray, MetricInfo, Scenario, Task, nearest_distances
+from spin_envs.scenarios.base import (
+    COMMON_DOC,
+    FloatArray,
+    MetricInfo,
+    Scenario,
+    Task,
+    nearest_distances,
+    survivor_mean,
+)
 
 
 class Tracking(Scenario[TrackingConfig]):
@@ -74,6 +82,23 @@ class Tracking(Scenario[TrackingConfig]):
 
     def reward(self, positions: FloatArray, targets: FloatArray, cfg: TrackingConfig) -> FloatArray:
         return -self.task_metric(positions, targets, cfg) / (10.0 * cfg.scale)
+
+    # Under attrition: one masked pass over every copy instead of one call per survivor count.
+    def survivor_metric(
+        self, positions: FloatArray, targets: FloatArray, alive: NDArray[np.bool_], cfg: TrackingConfig
+    ) -> FloatArray:
+        if alive.all():
+            return self.task_metric(positions, targets, cfg)
+        return survivor_mean(nearest_distances(positions, targets), alive)
+
+    def survivor_reward(
+        self, positions: FloatArray, targets: FloatArray, alive: NDArray[np.bool_], cfg: TrackingConfig
+    ) -> FloatArray:
+        if alive.all():
+            return self.reward(positions, targets, cfg)
+        mean = survivor_mean(nearest_distances(positions, targets), alive, empty=0.0)
+        result: FloatArray = -mean / (10.0 * cfg.scale)
+        return result
 
 
 class TrackingEnv(SwarmEnv):

@@ -294,3 +294,26 @@ def test_links_are_lost_independently_from_step_to_step() -> None:
     n = int(both.sum())
     lost_twice = ((s0 == 0) & (s1 == 0) & both).sum() / n
     assert abs(lost_twice - p * p) <= binomial_tolerance(p * p, n)
+
+
+@pytest.mark.parametrize("env_id", ["spin/Tracking-v0", "spin/Coverage-v0", "spin/MultiGoal-v0"])
+def test_each_scenarios_masked_survivor_scores_match_scoring_the_survivors_alone(env_id: str) -> None:
+    from spin_envs.scenarios.base import over_survivors
+
+    vec = spin_envs.make_vec(env_id, num_envs=60, max_cycles=20)
+    vec.reset(seed=5)
+    rng = np.random.default_rng(5)
+    for _ in range(12):
+        vec.step(rng.random((60, 10, 5)))
+    world, cfg, sc = vec.world, vec.config, vec.world.scenario
+    alive = rng.random((60, 10)) < rng.random((60, 1))  # survivors' fractions from 0 to 1
+    alive[0], alive[1], alive[2] = False, True, np.arange(10) == 3  # none, all, one
+    assert len(set(alive.sum(axis=1).tolist())) >= 8
+    # The generic path: each group of copies with the same survivors' count scored on its own.
+    for masked, score, empty in ((sc.survivor_metric, sc.task_metric, np.nan), (sc.survivor_reward, sc.reward, 0.0)):
+        want = over_survivors(score, world.positions, world.targets, alive, cfg, empty)
+        np.testing.assert_allclose(masked(world.positions, world.targets, alive, cfg), want, rtol=1e-12, atol=0)
+    full = np.ones_like(alive)
+    np.testing.assert_array_equal(
+        sc.survivor_reward(world.positions, world.targets, full, cfg), sc.reward(world.positions, world.targets, cfg)
+    )

@@ -1,0 +1,81 @@
+"""Batched throughput with faults on against the plain world, side by side.
+
+A *team-step* is one step of one copy (all ``N`` agents), timed through the Gymnasium
+vector env (``spin_envs.make_vec``), observations included. Each fault runs alone at the
+level given, then all five at once, beside the plain world of the same scenario, size and
+batch. The episode is the timed block (``max_cycles = --steps``), so the onsets of failures
+and stalls fall inside it; a copy whose agents have all failed is restarted inside the block,
+which is part of what the faults cost. Actions are drawn before the clock starts; each figure
+is the best of ``--repeats`` blocks (the least disturbed by other load on a shared machine).
+
+Usage::
+
+    OMP_NUM_THREADS=1 python benchmarks/fault_step.py
+    OMP_NUM_THREADS=1 python benchmarks/fault_step.py --scenario coverage --n-agents 50 --envs 64 256
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from typing import Any
+
+import numpy as np
+
+import spin_envs
+
+#: The level each fault is timed at (the middle of the faults study's grid).
+LEVELS: dict[str, dict[str, Any]] = {
+    "attrition_rate": {"attrition_rate": 0.3},
+    "stuck_rate": {"stuck_rate": 0.3},
+    "byzantine_rate": {"byzantine_rate": 0.3},
+    "obs_delay": {"obs_delay": 3},
+    "link_loss": {"link_loss": 0.3},
+    "all five": {"attrition_rate": 0.3, "stuck_rate": 0.3, "byzantine_rate": 0.3, "obs_delay": 3, "link_loss": 0.3},
+}
+
+
+def rate(scenario: str, n: int, e: int, steps: int, repeats: int, faults: dict[str, Any]) -> float:
+    """Best team-steps per second over ``repeats`` episodes of ``steps`` steps."""
+    env = spin_envs.make_vec(scenario, num_envs=e, n_agents=n, max_cycles=steps, **faults)
+    actions = np.random.default_rng(0).random((steps, e, n, 5))
+    env.reset(seed=0)
+    for t in range(min(steps, 3)):  # compile the kernels off the clock
+        env.step(actions[t])
+    best = float("inf")
+    for block in range(repeats):
+        env.reset(seed=block)
+        start = time.perf_counter()
+        for t in range(steps):
+            env.step(actions[t])
+        best = min(best, time.perf_counter() - start)
+    return e * steps / best
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scenario", default="tracking")
+    parser.add_argument("--n-agents", type=int, default=10)
+    parser.add_argument("--envs", type=int, nargs="+", default=[64, 256])
+    parser.add_argument("--steps", type=int, default=60)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--json", default=None, help="also write the figures to this file")
+    args = parser.parse_args(argv)
+    rows = []
+    print(f"{args.scenario}, N = {args.n_agents}, best of {args.repeats} episodes of {args.steps} steps")
+    print(f"{'fault':>16} {'E':>5} {'plain /s':>10} {'faults /s':>10} {'slowdown':>9}")
+    for e in args.envs:
+        plain = rate(args.scenario, args.n_agents, e, args.steps, args.repeats, {})
+        for name, levels in LEVELS.items():
+            faulty = rate(args.scenario, args.n_agents, e, args.steps, args.repeats, levels)
+            rows.append({"fault": name, "envs": e, "plain": plain, "faults": faulty, "slowdown": plain / faulty})
+            print(f"{name:>16} {e:>5} {plain:>10.0f} {faulty:>10.0f} {plain / faulty:>8.2f}x")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump({"scenario": args.scenario, "n_agents": args.n_agents, "rows": rows}, fh, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
