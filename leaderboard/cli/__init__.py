@@ -5,7 +5,8 @@ what it runs), registered in :data:`COMMANDS`; ``run`` is the default. The paper
 ``run`` (Table 1), ``stress`` (Table 2), ``robustness`` (Figs 5–6), ``scaling`` (Fig 4,
 and ``--preset swarm``), ``tensor-bench`` (Fig 3) and ``diagnostics`` (Fig 2); beyond it:
 ``site`` (the web leaderboard), ``latency`` (controller cost), ``verify`` (a submission on
-fresh seeds), ``ablation`` (SPIN's stages) and ``budget`` (a trainer's curve). Each writes
+fresh seeds), ``ablation`` (SPIN's stages), ``budget`` (a trainer's curve) and ``faults``
+(every method under five faults). Each writes
 into ``--out`` (default ``results/<subcommand>``; see :mod:`leaderboard.studies.paper`).
 
 Exit status (:data:`EXIT_CODES`): 0 everything ran and was written; 1 some cells failed
@@ -44,6 +45,7 @@ from leaderboard.cli.base import (  # noqa: E402
 )
 from leaderboard.cli.budget import Budget  # noqa: E402
 from leaderboard.cli.diagnostics import Diagnostics  # noqa: E402
+from leaderboard.cli.faults import Faults  # noqa: E402
 from leaderboard.cli.latency import Latency  # noqa: E402
 from leaderboard.cli.robustness import Robustness  # noqa: E402
 from leaderboard.cli.run import Run  # noqa: E402
@@ -84,6 +86,7 @@ COMMANDS: dict[str, SubCommand] = {
         Verify(),
         Ablation(),
         Budget(),
+        Faults(),
     )
 }
 #: Each subcommand's one-line help.

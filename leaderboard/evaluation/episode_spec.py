@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -32,6 +33,10 @@ class EpisodeSpec:
             one; ``seed`` is then its trial index and still seeds the policy and the stress.
         arena_size: The arena side ``L`` (:mod:`leaderboard.evaluation.arena`); ``None``: the one in
             ``env_options``, else the scenario's default. Part of the key, always as a number.
+        faults: Fault levels of the env (``spin_envs.FaultConfig`` fields), as sorted
+            ``(name, level)`` with every level above 0; ``()``: none, the plain episode. Part
+            of the key through ``variant`` (:func:`fault_label`), so that an episode without
+            faults keeps the key it always had.
     """
 
     scenario: str
@@ -47,8 +52,13 @@ class EpisodeSpec:
     env_options: tuple[tuple[str, Any], ...] = ()
     start: RecordedStart | None = None
     arena_size: float | None = None
+    faults: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
+        if self.faults:
+            spin_envs.FaultConfig(**dict(self.faults))  # a bad level names itself and its range
+            if any(level == 0 for _, level in self.faults):
+                raise ValueError(f"faults={self.faults!r} is invalid: expected levels above 0 (0 is the plain episode)")
         # Env overrides change the episode, so they must be part of its identity in the store.
         if self.env_options and self.variant is None:
             object.__setattr__(self, "variant", ",".join(f"{k}={v}" for k, v in sorted(self.env_options)))
@@ -72,10 +82,10 @@ class EpisodeSpec:
             "noise_sigma": float(self.noise_sigma),
             "dropout_rate": float(self.dropout_rate),
             "coupling": self.coupling,
-            "variant": self.variant,
+            "variant": with_faults(self.variant, self.faults),
             "starts": None if self.start is None else self.start.source,
             "arena_size": self.arena(),
-        }
+        } | ({"faults": dict(self.faults)} if self.faults else {})
 
     def arena(self) -> float:
         """The arena side this episode runs in."""
@@ -96,4 +106,29 @@ class EpisodeSpec:
             n_agents=self.n_agents,
             max_cycles=self.steps,
             **options,
+            **dict(self.faults),
         )
+
+
+def fault_label(faults: tuple[tuple[str, float], ...] | dict[str, float]) -> str:
+    """The faults' part of a record's ``variant``: ``faults: attrition_rate=0.3``."""
+    items = sorted(dict(faults).items())
+    return "faults: " + ",".join(f"{name}={level:g}" for name, level in items)
+
+
+def with_faults(variant: str | None, faults: tuple[tuple[str, float], ...]) -> str | None:
+    """``variant`` with the faults' label appended (``variant`` itself without faults)."""
+    if not faults:
+        return variant
+    return fault_label(faults) if variant is None else f"{variant}; {fault_label(faults)}"
+
+
+def method_variant(record: Mapping[str, Any]) -> str | None:
+    """A record's ``variant`` without its faults' part: the method's own options."""
+    variant, faults = record.get("variant"), record.get("faults")
+    if not isinstance(variant, str) or not variant:
+        return None
+    if not faults:
+        return variant
+    own = variant.removesuffix(fault_label(faults)).removesuffix("; ")
+    return own or None

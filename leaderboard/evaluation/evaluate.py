@@ -64,6 +64,7 @@ from leaderboard.evaluation.episode_spec import EpisodeSpec
 from leaderboard.evaluation.records import RECORD_METRICS, record_problem  # re-exported: the evaluator's contract
 from leaderboard.evaluation.scenarios import resolve
 from leaderboard.evaluation.starts import RecordedStart
+from leaderboard.evaluation.survivors import fault_fields, survivor_series, whole_swarm
 from leaderboard.sandbox.factories import PolicyError, build_policy, check_actions, is_third_party, policy_fingerprint
 from leaderboard.sandbox.host import Deadline, RemotePolicy, host_for
 from leaderboard.sandbox.view import EnvDescription
@@ -96,6 +97,8 @@ class Rollout:
         act_cpu_seconds: ``(T,)`` CPU time of the process during each ``policy.act`` call
             (robust to other load on the machine; ``None``: not measured).
         env_cpu_seconds: ``(T,)`` CPU time of each ``env.step`` call.
+        alive: ``(T + 1, N)`` True for the agents alive at each state, under attrition only
+            (:mod:`leaderboard.evaluation.survivors`).
     """
 
     positions: NDArray[np.float64]
@@ -105,6 +108,7 @@ class Rollout:
     env_seconds: NDArray[np.float64] = field(repr=False)
     act_cpu_seconds: NDArray[np.float64] | None = field(default=None, repr=False)
     env_cpu_seconds: NDArray[np.float64] | None = field(default=None, repr=False)
+    alive: NDArray[np.bool_] | None = field(default=None, repr=False)
 
 
 def _step_entropy(policy: Any, actions: NDArray[np.float64], who: str) -> float:
@@ -162,7 +166,10 @@ def rollout(
     positions, targets = [base.positions], [base.targets]
     entropies, act_s, env_s = np.zeros(horizon), np.zeros(horizon), np.zeros(horizon)
     act_cpu, env_cpu = np.zeros(horizon), np.zeros(horizon)
+    alive = [base.alive.copy()] if base.world.faults.attrition_rate > 0 else None
     for t in range(horizon):
+        if alive is not None:  # the failed agents' rows are zeros: the policy is not told
+            obs = whole_swarm(obs, agents, base.obs_dim)
         c0, t0 = time.process_time(), time.perf_counter()
         actions = policy.act(obs)
         t1, c1 = time.perf_counter(), time.process_time()
@@ -175,9 +182,20 @@ def rollout(
         env_cpu[t] = time.process_time() - c2
         positions.append(base.positions)
         targets.append(base.targets)
+        if alive is not None:
+            alive.append(base.alive.copy())
+            if not base.agents:  # every agent has failed: nobody moves for the rest of the episode
+                rest = horizon - t - 1
+                positions, targets, alive = (
+                    positions + [positions[-1]] * rest,
+                    targets + [targets[-1]] * rest,
+                    alive + [alive[-1]] * rest,
+                )
+                break
         if t + 1 < horizon and truncations and all(truncations.values()):
             raise ValueError(f"the env truncated after {t + 1} steps, before steps={horizon}")
-    return Rollout(np.stack(positions), np.stack(targets), entropies, act_s, env_s, act_cpu, env_cpu)
+    mask = None if alive is None else np.stack(alive)
+    return Rollout(np.stack(positions), np.stack(targets), entropies, act_s, env_s, act_cpu, env_cpu, mask)
 
 
 def score(
@@ -201,7 +219,10 @@ def score(
         config: The env's config, for the scenario's metric (``None``: its defaults).
     """
     pos, tgt = run.positions, run.targets
-    task = M.task_metric_series(scenario, pos, tgt, arena_size, config)
+    if run.alive is not None and config is not None:
+        task = survivor_series(scenario, pos, tgt, run.alive, config)
+    else:
+        task = M.task_metric_series(scenario, pos, tgt, arena_size, config)
     topologies = [build_topology(p, sense_radius, k_max) for p in pos]
     final_pos, final_tgt = pos[-1], tgt[-1]
     p90, mad = M.p90_and_mad(M.task_distances(scenario, final_pos, final_tgt, config))
@@ -233,6 +254,8 @@ def score(
         "clique_count_final": topologies[-1].count,
         "clique_size_final": topologies[-1].mean_size,
     }
+    if run.alive is not None:
+        record.update(fault_fields(run.alive))
     if resolve(scenario).target_kind == "goal":
         record["goal_balance"] = M.goal_balance(final_pos, final_tgt).tolist()
     record["traces"] = {

@@ -49,6 +49,7 @@ STUDY_TITLES: dict[str, str] = {
     "verify": "Verification on fresh seeds",
     "ablation": "SPIN ablation: one stage removed at a time",
     "budget": "Training budget: final metric against training frames",
+    "faults": "Faults: attrition, stuck actuators, byzantine positions, delay and link loss",
 }
 _SWEEP_TABLES = {
     "run": lambda records: tables.table1(records)[1],
@@ -59,7 +60,13 @@ _SWEEP_TABLES = {
     "tensor-bench": lambda records: tables.tensor_table(records)[1],
 }
 # Studies whose own table.csv is their table (their rows are not one of the sweep tables).
-_CSV_TABLES = {"latency": "latency.csv", "verify": "verify.csv", "ablation": "table.csv", "budget": "table.csv"}
+_CSV_TABLES = {
+    "latency": "latency.csv",
+    "verify": "verify.csv",
+    "ablation": "table.csv",
+    "budget": "table.csv",
+    "faults": "table.csv",
+}
 # Figures that identify the study of a folder without a manifest.
 _FIGURE_STUDY = {
     "table1.png": "run",

@@ -37,10 +37,10 @@ from leaderboard.studies.base import (
     RunOptions,
     Tables,
 )
-from leaderboard.studies.sweeps import SweepConfig, build_plan
+from leaderboard.studies.sweeps import Plan, SweepConfig, build_plan
 from leaderboard.studies.tensor_bench import run_tensor_bench
 
-__all__ = ["DERIVED_FILES", "STUDIES", "PaperStudy", "run_sweep_study", "run_tensor_study"]
+__all__ = ["DERIVED_FILES", "STUDIES", "PaperStudy", "run_plan_study", "run_sweep_study", "run_tensor_study"]
 
 #: Files a study derives from its records (removed when a rerun has no records to derive them from).
 DERIVED_FILES = ("table.md", "table.csv", "summary.csv")
@@ -191,8 +191,7 @@ def _in_folder(out: Path, body: Callable[[], int]) -> int:
         return EXIT_NOTHING_WRITTEN
 
 
-def _sweep(study: PaperStudy, cfg: SweepConfig, out: Path, options: RunOptions) -> SweepResult:
-    plan = build_plan(study.name, cfg)
+def _sweep(study: PaperStudy, plan: Plan, out: Path, options: RunOptions) -> SweepResult:
     for note in plan.notes:
         print(note, file=sys.stderr)
     result = run_sweep(
@@ -266,13 +265,28 @@ def run_sweep_study(name: str, cfg: SweepConfig, out: Path, argv: Sequence[str],
     Args:
         argv: The command line, for the folder's ``study.json``.
     """
-    study = STUDIES[name]
+    return run_plan_study(STUDIES[name], lambda: build_plan(name, cfg), out, argv, options, cfg.starts)
+
+
+def run_plan_study(
+    study: PaperStudy,
+    plan: Callable[[], Plan],
+    out: Path,
+    argv: Sequence[str],
+    options: RunOptions,
+    starts: StartSet | None = None,
+) -> int:
+    """Run the episodes of ``plan()`` (a study's plan, built once ``out`` is locked) into ``out``; an exit status.
+
+    A bad plan (``ValueError``) is a usage error. The records, tables, figures and manifest are
+    those of every sweep (this module's docstring).
+    """
 
     def run() -> tuple[list[dict[str, Any]], SweepResult]:
-        result = _sweep(study, cfg, out, options)
+        result = _sweep(study, plan(), out, options)
         return result.records, result
 
-    return _in_folder(out, lambda: _finish(study, run, out, argv, options, cfg.starts))
+    return _in_folder(out, lambda: _finish(study, run, out, argv, options, starts))
 
 
 def run_tensor_study(
