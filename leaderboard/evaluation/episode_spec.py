@@ -56,7 +56,8 @@ class EpisodeSpec:
 
     def __post_init__(self) -> None:
         if self.faults:
-            spin_envs.FaultConfig(**dict(self.faults))  # a bad level names itself and its range
+            levels: dict[str, Any] = dict(self.faults)
+            spin_envs.FaultConfig(**levels)  # a bad level names itself and its range
             if any(level == 0 for _, level in self.faults):
                 raise ValueError(f"faults={self.faults!r} is invalid: expected levels above 0 (0 is the plain episode)")
         # Env overrides change the episode, so they must be part of its identity in the store.
@@ -96,7 +97,7 @@ class EpisodeSpec:
 
     def make_env(self) -> Any:
         """The (possibly stress-wrapped) parallel env of this episode."""
-        options = dict(self.env_options)
+        options: dict[str, Any] = dict(self.env_options) | dict(self.faults)
         if self.arena_size is not None:
             options["arena_size"] = float(self.arena_size)
         return spin_envs.make(
@@ -106,7 +107,6 @@ class EpisodeSpec:
             n_agents=self.n_agents,
             max_cycles=self.steps,
             **options,
-            **dict(self.faults),
         )
 
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from typing import Any
 
 from leaderboard.reports import fault_report
 from leaderboard.studies.paper import PaperStudy
@@ -80,7 +81,8 @@ class FaultsConfig:
             require(fault in names, "fault", fault, f"one of {names}")
             require(0 in levels, f"levels of {fault}", levels, "levels that include 0 (the plain episode)")
             for level in levels:
-                FaultConfig(**{fault: level}).check_horizon(self.steps)
+                one: dict[str, Any] = {fault: level}
+                FaultConfig(**one).check_horizon(self.steps)
 
 
 #: ``--preset``: ``quick``, 3 seeds of 60 steps (720 episodes with the five default methods, a
