@@ -58,6 +58,7 @@ def config_from_args(args: argparse.Namespace) -> FaultsConfig:
     if args.coupling:
         changes["couplings"] = tuple(args.coupling)
     changes["mapper"], changes["mappo_checkpoints"] = args.mapper, args.mappo_checkpoints
+    changes["extra_mappo"] = args.extra_mappo
     return replace(cfg, **changes)
 
 
@@ -118,6 +119,12 @@ class Faults(SubCommand):
         g.add_argument("--coupling", nargs="+", choices=COUPLINGS, metavar="MODE", help="SPIN coupling modes")
         g.add_argument("--mapper", choices=("paper", "trained"), default="paper", help="SPIN's mapper (default: paper)")
         g.add_argument("--mappo-checkpoints", metavar="DIR", help="MAPPO checkpoints DIR/<scenario>.pt")
+        g.add_argument(
+            "--extra-mappo",
+            metavar="DIR",
+            help="also score MAPPO checkpoints DIR/<scenario>.pt (e.g. trained with spin-mappo-train --set "
+            "attrition_rate=0.3) as a row of their own beside the default MAPPO row",
+        )
         add_run_flags(parser, self.name)
 
     def execute(self, args: argparse.Namespace, argv: Sequence[str]) -> int:

@@ -60,6 +60,9 @@ class FaultsConfig:
         couplings: SPIN coupling modes (one SPIN row each).
         mapper: SPIN's mapper.
         mappo_checkpoints: A folder of MAPPO checkpoints ``<scenario>.pt`` instead of the shipped ones.
+        extra_mappo: A folder of MAPPO checkpoints ``<scenario>.pt`` (trained under faults,
+            ``spin-mappo-train --set attrition_rate=…``) scored as a row of its own beside the
+            default MAPPO row (``None``: no such row).
     """
 
     scenarios: tuple[str, ...] = ALL_SCENARIOS
@@ -72,6 +75,7 @@ class FaultsConfig:
     couplings: tuple[str, ...] = ("product",)
     mapper: str = "paper"
     mappo_checkpoints: str | None = None
+    extra_mappo: str | None = None
 
     def __post_init__(self) -> None:
         names = FaultConfig.field_names()
@@ -114,6 +118,9 @@ def fault_plan(cfg: FaultsConfig) -> Plan:
         mappo_checkpoints=cfg.mappo_checkpoints,
     )
     plain = build_plan("run", grid)
+    if cfg.extra_mappo is not None:
+        extra = replace(grid, policies=("mappo",), policies_explicit=True, mappo_checkpoints=cfg.extra_mappo)
+        plain.specs += build_plan("run", extra).specs
     plan = Plan("faults", grid, list(plain.specs), list(plain.notes))
     for fault, levels in cfg.levels:
         for level in levels:

@@ -45,6 +45,15 @@ def test_level_zero_is_the_plain_grid_key_for_key_and_every_level_has_its_own_ke
         assert len(spec.faults) == 1 and spec.faults[0][1] > 0
 
 
+def test_a_fault_trained_mappo_row_stands_beside_the_default_one(tmp_path: Path) -> None:
+    plan = fault_plan(small(policies=("apf",), extra_mappo=str(tmp_path)))
+    rows = {(s.policy, s.variant) for s in plan.specs}
+    assert rows == {("apf", None), ("mappo", f"checkpoints={tmp_path}")}
+    extra = [s for s in plan.specs if s.policy == "mappo"]
+    assert dict(extra[0].policy_options)["checkpoint"] == str(tmp_path / "tracking.pt")
+    assert len(extra) == 2 * 16 and {s.faults for s in extra} >= {(), (("attrition_rate", 0.3),)}
+
+
 def test_a_fault_joins_the_variant_of_a_method_with_options_and_comes_off_again() -> None:
     spec = EpisodeSpec("tracking", "mappo", variant="checkpoints=/tmp/c", faults=(("obs_delay", 3),))
     fields = spec.key_fields()
