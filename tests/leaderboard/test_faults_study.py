@@ -203,3 +203,7 @@ def test_the_command_writes_its_table_and_figure_and_a_rerun_reuses_every_record
     assert episodes == 2 * 2 * (1 + 3 + 1)
     again = subprocess.run(command, **run)  # type: ignore[call-overload]
     assert again.returncode == 0 and f"{episodes} episodes ({episodes} from an earlier run" in again.stdout
+    from leaderboard.reports.site import build_site
+
+    page = build_site([tmp_path], tmp_path / "site").read_text()
+    assert "Faults: attrition" in page and '<table data-scenario="tracking">' in page and "degradation.png" in page
