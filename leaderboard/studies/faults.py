@@ -119,8 +119,12 @@ def fault_plan(cfg: FaultsConfig) -> Plan:
     )
     plain = build_plan("run", grid)
     if cfg.extra_mappo is not None:
-        extra = replace(grid, policies=("mappo",), policies_explicit=True, mappo_checkpoints=cfg.extra_mappo)
-        plain.specs += build_plan("run", extra).specs
+        # Left out, with a note, where the folder holds no checkpoint for a scenario.
+        extra = build_plan(
+            "run", replace(grid, policies=("mappo",), policies_explicit=False, mappo_checkpoints=cfg.extra_mappo)
+        )
+        plain.specs += extra.specs
+        plain.notes += extra.notes
     plan = Plan("faults", grid, list(plain.specs), list(plain.notes))
     for fault, levels in cfg.levels:
         for level in levels:

@@ -46,6 +46,14 @@ def test_level_zero_is_the_plain_grid_key_for_key_and_every_level_has_its_own_ke
 
 
 def test_a_fault_trained_mappo_row_stands_beside_the_default_one(tmp_path: Path) -> None:
+    import shutil
+
+    from leaderboard.methods import method_entry
+
+    shipped = method_entry("mappo").checkpoint_path("tracking", {})
+    assert shipped is not None
+    shutil.copy(shipped, tmp_path / "tracking.pt")
+    assert "left out" in " ".join(fault_plan(small(scenarios=("coverage",), extra_mappo=str(tmp_path))).notes)
     plan = fault_plan(small(policies=("apf",), extra_mappo=str(tmp_path)))
     rows = {(s.policy, s.variant) for s in plan.specs}
     assert rows == {("apf", None), ("mappo", f"checkpoints={tmp_path}")}
