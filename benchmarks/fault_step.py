@@ -6,7 +6,8 @@ level given, then all five at once, beside the plain world of the same scenario,
 batch. The episode is the timed block (``max_cycles = --steps``), so the onsets of failures
 and stalls fall inside it; a copy whose agents have all failed is restarted inside the block,
 which is part of what the faults cost. Actions are drawn before the clock starts; each figure
-is the best of ``--repeats`` blocks (the least disturbed by other load on a shared machine).
+is the best of ``--repeats`` blocks (the least disturbed by other load on a shared machine),
+by wall time and by the process's CPU time (less disturbed still).
 
 Usage::
 
@@ -36,21 +37,21 @@ LEVELS: dict[str, dict[str, Any]] = {
 }
 
 
-def rate(scenario: str, n: int, e: int, steps: int, repeats: int, faults: dict[str, Any]) -> float:
-    """Best team-steps per second over ``repeats`` episodes of ``steps`` steps."""
+def rate(scenario: str, n: int, e: int, steps: int, repeats: int, faults: dict[str, Any]) -> tuple[float, float]:
+    """Best team-steps per second over ``repeats`` episodes of ``steps`` steps: by wall and by process CPU time."""
     env = spin_envs.make_vec(scenario, num_envs=e, n_agents=n, max_cycles=steps, **faults)
     actions = np.random.default_rng(0).random((steps, e, n, 5))
     env.reset(seed=0)
     for t in range(min(steps, 3)):  # compile the kernels off the clock
         env.step(actions[t])
-    best = float("inf")
+    wall = cpu = float("inf")
     for block in range(repeats):
         env.reset(seed=block)
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         for t in range(steps):
             env.step(actions[t])
-        best = min(best, time.perf_counter() - start)
-    return e * steps / best
+        wall, cpu = min(wall, time.perf_counter() - start), min(cpu, time.process_time() - start_cpu)
+    return e * steps / wall, e * steps / cpu
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -64,13 +65,21 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     rows = []
     print(f"{args.scenario}, N = {args.n_agents}, best of {args.repeats} episodes of {args.steps} steps")
-    print(f"{'fault':>16} {'E':>5} {'plain /s':>10} {'faults /s':>10} {'slowdown':>9}")
+    print("team-steps per second by wall time [by process CPU time]; slowdown = plain / faults")
+    print(f"{'fault':>16} {'E':>5} {'plain /s':>20} {'faults /s':>20} {'slowdown':>15}")
     for e in args.envs:
-        plain = rate(args.scenario, args.n_agents, e, args.steps, args.repeats, {})
+        plain, plain_cpu = rate(args.scenario, args.n_agents, e, args.steps, args.repeats, {})
         for name, levels in LEVELS.items():
-            faulty = rate(args.scenario, args.n_agents, e, args.steps, args.repeats, levels)
-            rows.append({"fault": name, "envs": e, "plain": plain, "faults": faulty, "slowdown": plain / faulty})
-            print(f"{name:>16} {e:>5} {plain:>10.0f} {faulty:>10.0f} {plain / faulty:>8.2f}x")
+            faulty, faulty_cpu = rate(args.scenario, args.n_agents, e, args.steps, args.repeats, levels)
+            slow, slow_cpu = plain / faulty, plain_cpu / faulty_cpu
+            rows.append(
+                {"fault": name, "envs": e, "plain": plain, "faults": faulty, "slowdown": slow}
+                | {"plain_cpu": plain_cpu, "faults_cpu": faulty_cpu, "slowdown_cpu": slow_cpu}
+            )
+            print(
+                f"{name:>16} {e:>5} {plain:>9.0f} [{plain_cpu:>8.0f}] {faulty:>9.0f} [{faulty_cpu:>8.0f}] "
+                f"{slow:>5.2f}x [{slow_cpu:.2f}x]"
+            )
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump({"scenario": args.scenario, "n_agents": args.n_agents, "rows": rows}, fh, indent=1)

@@ -124,7 +124,7 @@ class FaultState:
     def observe(
         self,
         obs: NDArray[np.float32],
-        copies: NDArray[np.int64],
+        copies: NDArray[np.int64] | None,
         counters: NDArray[np.uint64],
         layout: dict[str, slice],
         fresh: NDArray[np.int64],
@@ -133,7 +133,7 @@ class FaultState:
 
         Args:
             obs: The copies' new observations (changed in place by the link loss).
-            copies: ``(C,)`` their indices; every copy unless all of them are ``fresh``.
+            copies: ``(C,)`` their indices (``None``: every copy, in order).
             counters: ``(C,)`` their observation counters.
             layout: The observation layout.
             fresh: Indices of the copies whose observation is a reset observation (never delayed).
@@ -143,17 +143,18 @@ class FaultState:
         """
         f = self.faults
         if f.link_loss > 0:
-            keys = np.ascontiguousarray(self.keys[3, copies])
+            keys = self.keys[3] if copies is None else np.ascontiguousarray(self.keys[3, copies])
             kernels.lose_links(obs, keys, counters, f.link_loss, layout["peers"].start, layout["peer_mask"].start)
         if f.obs_delay == 0:
             return obs
+        rows = slice(None) if copies is None else copies
         if self._history is None:
             shape = (self.failed_at.shape[0], *obs.shape[1:])
             self._history = [np.zeros(shape, np.float32) for _ in range(f.obs_delay)]
-        if len(fresh) == len(copies):
+        if len(fresh) == len(obs):
             # Reset observations only: the first obs_delay steps repeat them.
             for past in self._history:
-                past[copies] = obs
+                past[rows] = obs
             return obs
         # A step of every copy: hand out the oldest observation and keep the new one in its
         # place (each array is handed out once, so the stress layers may write into it).
@@ -166,7 +167,8 @@ class FaultState:
             out[fresh] = obs[fresh]
         return out
 
-    def zero_failed(self, obs: NDArray[np.float32], copies: NDArray[np.int64], t: NDArray[np.int64]) -> None:
-        """Zero the observation rows of the agents of ``copies`` that have failed by ``t`` ``(C,)``, in place."""
+    def zero_failed(self, obs: NDArray[np.float32], copies: NDArray[np.int64] | None, t: NDArray[np.int64]) -> None:
+        """Zero, in place, the observation rows of the agents of ``copies`` (``None``: all) failed by ``t`` ``(C,)``."""
         if self.attrition:
-            kernels.zero_failed(obs, np.ascontiguousarray(self.failed_at[copies]), np.ascontiguousarray(t))
+            failed_at = self.failed_at if copies is None else np.ascontiguousarray(self.failed_at[copies])
+            kernels.zero_failed(obs, failed_at, np.ascontiguousarray(t))

@@ -91,6 +91,7 @@ class SwarmVectorEnv(VectorEnv):
         self.spec = None
         self._autoreset = np.zeros(self.num_envs, bool)
         self._attrition = self.world.faults.attrition_rate > 0
+        self._every_copy = np.ones(self.num_envs, bool)  # the mask of infos["alive"]: read, never written
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -124,7 +125,7 @@ class SwarmVectorEnv(VectorEnv):
         per_copy = [{k: np.asarray(v)[e] for k, v in options.items()} for e in copies.tolist()]
         self.world.reset(copies, [seeds[e] for e in copies.tolist()], per_copy)
         self._autoreset[copies] = False
-        infos = {"alive": self.world.alive, "_alive": np.ones(self.num_envs, bool)} if self._attrition else {}
+        infos = {"alive": self.world.alive, "_alive": self._every_copy} if self._attrition else {}
         return self.world.obs.copy(), infos
 
     def step(
@@ -149,7 +150,7 @@ class SwarmVectorEnv(VectorEnv):
                 infos = {"final_obs": final, "_final_obs": ended}
                 out = self.world.reset(done)
         if self._attrition:  # of the observations returned (reset copies: every agent live)
-            infos = {**infos, "alive": self.world.alive, "_alive": np.ones(self.num_envs, bool)}
+            infos = {**infos, "alive": self.world.alive, "_alive": self._every_copy}
         return out, reward, terminated, truncated, infos
 
     # --------------------------------------------------------------- ground truth

@@ -275,29 +275,35 @@ class BatchedWorld:
         # Order: true observation (byzantine shifts inside), lost links, delay, stress
         # layers, failed rows zeroed; the PettingZoo stress wrappers sit on top in the same order.
         cfg, faults = self.config, self.fault_state
-        whole = copies is None or len(copies) == self.num_envs
-        idx = np.arange(self.num_envs) if copies is None else copies
-        if whole:
+        whole = copies is None or (len(copies) == self.num_envs and bool((copies == np.arange(self.num_envs)).all()))
+        # ``sel``: the copies observed, ``None`` for all of them in order (no gathered copies).
+        sel = None if whole else copies
+        if sel is None:
             shift = None if faults is None else faults.shift_of(None)
             obs = core.observe(self.positions, self.velocities, self.targets, cfg, shift=shift)
+            counters, t = self._counters, self.t
         else:
-            shift = None if faults is None else faults.shift_of(idx)
-            pos, vel, tgt = self.positions[idx], self.velocities[idx], self.targets[idx]
+            shift = None if faults is None else faults.shift_of(sel)
+            pos, vel, tgt = self.positions[sel], self.velocities[sel], self.targets[sel]
             obs = core.observe(pos, vel, tgt, cfg, shift=shift)
-        counters = self._counters[idx]
+            counters, t = self._counters[sel], self.t[sel]
         if faults is not None:
-            obs = faults.observe(obs, idx, counters, self.layout, fresh)
+            obs = faults.observe(obs, sel, counters, self.layout, fresh)
         for layer, stress in enumerate(self.stress):
-            apply_stress(obs, stress, self._keys[layer, idx], counters, self.layout, self.obs_low, self.obs_high)
+            keys = self._keys[layer] if sel is None else self._keys[layer, sel]
+            apply_stress(obs, stress, keys, counters, self.layout, self.obs_low, self.obs_high)
         if faults is not None:
-            faults.zero_failed(obs, idx, self.t[idx])
+            faults.zero_failed(obs, sel, t)
         if self._counted:
-            self._counters[idx] = counters + np.uint64(1)
-        if whole:
+            if sel is None:
+                self._counters = counters + np.uint64(1)
+            else:
+                self._counters[sel] = counters + np.uint64(1)
+        if sel is None:
             self.obs = obs
         else:
             self.obs = self.obs.copy()
-            self.obs[idx] = obs
+            self.obs[sel] = obs
 
     # ------------------------------------------------------------ evaluation
     @property

@@ -169,3 +169,14 @@ def test_the_dict_api_and_the_arrays_api_see_the_same_faults() -> None:
         act = rng.random((12, 5))
         obs = env.step({a: act[i] for i, a in enumerate(env.unwrapped.possible_agents) if a in env.agents})[0]
         rows = arrays.step_arrays(act)[0]
+
+
+def test_resetting_every_copy_in_any_order_draws_each_copys_own_stream() -> None:
+    cfg = {"n_agents": 12, "arena_size": 50.0, "noise_sigma": 0.5, "link_loss": 0.4, "byzantine_rate": 0.5}
+    a = spin_envs.make_vec("coverage", num_envs=3, **cfg).world
+    b = spin_envs.make_vec("coverage", num_envs=3, **cfg).world
+    a.reset(np.array([0, 1, 2]), [4, 5, 6], [None] * 3)
+    b.reset(np.array([2, 0, 1]), [6, 4, 5], [None] * 3)
+    np.testing.assert_array_equal(a.obs, b.obs)
+    act = np.random.default_rng(0).random((3, 12, 5))
+    np.testing.assert_array_equal(a.step(act)[0], b.step(act)[0])
