@@ -19,7 +19,15 @@ Modules: :mod:`~spin_envs.kernels.grid` (the cell grid and the compile settings)
 :mod:`~spin_envs.kernels.faults` (fault draws, stalled actuators, lost links, failed rows).
 """
 
-from spin_envs.kernels.faults import NEVER, draw_onsets, draw_shifts, hold_faulty, lose_links, zero_failed
+from spin_envs.kernels.faults import (
+    NEVER,
+    draw_onsets,
+    draw_shifts,
+    hold_faulty,
+    lose_links,
+    survivor_mean,
+    zero_failed,
+)
 from spin_envs.kernels.grid import DENSE_MAX
 from spin_envs.kernels.motion import exclusion_vectorized, integrate
 from spin_envs.kernels.observe import nearest_peers, observe
@@ -44,5 +52,6 @@ __all__ = [
     "nearest_two",
     "observe",
     "stress_observations",
+    "survivor_mean",
     "zero_failed",
 ]

@@ -118,3 +118,23 @@ def zero_failed(obs, failed_at, t):  # pragma: no cover - compiled
         for i in range(obs.shape[1]):
             if t[e] >= failed_at[e, i]:
                 obs[e, i, :] = 0.0
+
+
+@jit
+def survivor_mean(values, alive, empty, out):  # pragma: no cover - compiled
+    """Mean of each copy's ``values`` over its surviving agents, ``empty`` for a copy with none.
+
+    Args:
+        values: ``(E, N)`` float64.
+        alive: ``(E, N)`` bool.
+        empty: The value of a copy with no survivor.
+        out: ``(E,)`` float64 output.
+    """
+    for e in range(values.shape[0]):
+        total = 0.0
+        count = 0
+        for i in range(values.shape[1]):
+            if alive[e, i]:
+                total += values[e, i]
+                count += 1
+        out[e] = total / count if count else empty

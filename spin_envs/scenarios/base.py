@@ -254,10 +254,9 @@ def over_survivors(
 
 def survivor_mean(values: FloatArray, alive: NDArray[np.bool_], empty: float = np.nan) -> FloatArray:
     """Mean ``(E,)`` of ``values`` ``(E, N)`` over each copy's surviving agents (``empty`` for a copy with none)."""
-    counts = alive.sum(axis=1)
-    result: FloatArray = (values * alive).sum(axis=1) / np.maximum(counts, 1)
-    result[counts == 0] = empty
-    return result
+    out = np.empty(values.shape[0])
+    kernels.survivor_mean(np.ascontiguousarray(values, np.float64), np.ascontiguousarray(alive), float(empty), out)
+    return out
 
 
 def stack_tasks(tasks: list[Task]) -> Task:

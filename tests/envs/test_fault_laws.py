@@ -317,3 +317,14 @@ def test_each_scenarios_masked_survivor_scores_match_scoring_the_survivors_alone
     np.testing.assert_array_equal(
         sc.survivor_reward(world.positions, world.targets, full, cfg), sc.reward(world.positions, world.targets, cfg)
     )
+
+
+def test_the_survivor_mean_kernel_matches_a_python_loop() -> None:
+    from spin_envs.scenarios.base import survivor_mean
+
+    rng = np.random.default_rng(2)
+    values, alive = rng.random((50, 7)), rng.random((50, 7)) < 0.5
+    alive[0] = False
+    want = [np.mean(v[a]) if a.any() else -1.0 for v, a in zip(values, alive, strict=True)]
+    np.testing.assert_allclose(survivor_mean(values, alive, empty=-1.0), want, rtol=1e-13)
+    assert np.isnan(survivor_mean(values, alive)[0])
