@@ -23,6 +23,10 @@ from leaderboard.reports.site import STUDY_TITLES, build_site, detect_study
 from leaderboard.reports.tables import label
 from leaderboard.storage.store import ResultStore
 
+# The browser and the results folders are built once per module (one worker runs them all), and
+# building them is what the fast tier leaves out.
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("site")]
+
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = [
     "--headless",
@@ -85,7 +89,6 @@ def _header_index(tab: Page, table: str, text: str) -> int:
     return headers.index(text)
 
 
-@pytest.mark.slow
 def test_the_page_loads_from_disk_without_errors_or_network(page: tuple[Page, list[str], list[str]]) -> None:
     tab, errors, requests = page
     assert errors == []

@@ -231,6 +231,7 @@ def pinned_run(tmp_path_factory) -> Trainer:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("pinned_run")  # the pinned run is trained once, on one worker
 def test_tiny_seeded_run_reproduces_the_pinned_weights(pinned_run: Trainer) -> None:
     assert pinned_run.iteration == 3
     got = weight_fingerprint({"actor": pinned_run.actor_net, "critic": pinned_run.critic.module})
@@ -238,6 +239,7 @@ def test_tiny_seeded_run_reproduces_the_pinned_weights(pinned_run: Trainer) -> N
     assert got == pytest.approx(PINNED_FINGERPRINT, rel=0, abs=2e-6), f"got {got}"
 
 
+@pytest.mark.xdist_group("pinned_run")  # the pinned run is trained once, on one worker
 def test_train_log_holds_the_schedule_and_losses_that_were_used(pinned_run: Trainer) -> None:
     cfg = pinned_run.config
     with open(pinned_run.out_dir / "train_log.csv", newline="") as fh:
@@ -254,6 +256,7 @@ def test_train_log_holds_the_schedule_and_losses_that_were_used(pinned_run: Trai
         assert 0.0 <= float(r["clip_fraction"]) <= 1.0
 
 
+@pytest.mark.xdist_group("pinned_run")  # the pinned run is trained once, on one worker
 def test_logged_evaluation_is_the_saved_policy_played_through_the_env(pinned_run: Trainer) -> None:
     import spin_envs
     from mappo_training.policy import MappoPolicy

@@ -10,6 +10,9 @@ import torch
 from mappo_training import checkpoint as ck
 from mappo_training.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 
+# The session's trained run is made once per worker: one worker runs the modules that read it.
+pytestmark = pytest.mark.xdist_group("trained_run")
+
 
 @pytest.fixture
 def good(trained_run):

@@ -22,6 +22,9 @@ from mappo_training.policy import MappoPolicy, shipped_checkpoint
 
 from .conftest import tiny_config
 
+# The session's trained run is made once per worker: one worker runs the modules that read it.
+pytestmark = pytest.mark.xdist_group("trained_run")
+
 
 @pytest.fixture(scope="module")
 def policy_file(trained_run, tmp_path_factory):

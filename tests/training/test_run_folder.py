@@ -15,6 +15,9 @@ from mappo_training.trainer import train
 
 from .conftest import tiny_config
 
+# The finished run is made once: one worker runs every test that reads it.
+pytestmark = pytest.mark.xdist_group("cli_run")
+
 TINY = [
     "--scenario",
     "tracking",

@@ -23,6 +23,9 @@ from mappo_training.trainer import train
 
 from .conftest import tiny_config
 
+# The session's trained run is made once per worker: one worker runs the modules that read it.
+pytestmark = pytest.mark.xdist_group("trained_run")
+
 
 class _Evil:
     """Unpickling this creates ``marker``: the proof that a reader executed code from the file."""
