@@ -479,3 +479,12 @@ def test_a_reply_with_an_impossible_shape_is_refused(shape: list[Any]) -> None:
     head = json.dumps({"arrays": [["actions", shape]]}).encode()
     with pytest.raises(ValueError, match=re.escape(f"bad array entry {['actions', shape]!r}")):
         unpack(len(head).to_bytes(4, "little") + head + b"\0" * 120)
+
+
+def test_p90_and_mad_against_numpy_on_a_skewed_distribution() -> None:
+    from leaderboard.evaluation.episode_metrics import p90_and_mad
+
+    d = np.array([0.0, 0.0, 0.0, 1.0, 10.0])  # mean 2.2, median 0: a deviation about the median would differ
+    p90, mad = p90_and_mad(d)
+    assert p90 == pytest.approx(np.percentile(d, 90)) == pytest.approx(6.4)
+    assert mad == pytest.approx(np.mean(np.abs(d - 2.2))) == pytest.approx(3.12)
