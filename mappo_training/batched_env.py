@@ -90,6 +90,9 @@ class BatchedSwarmEnv(EnvBase):
         seed: Base of the per-episode seeds (``None``: unseeded generators).
         agent_credit: Give each agent its own share of the team reward (see the module doc).
         coverage_credit: Coverage's credit, ``"difference"`` or ``"centroid"``.
+        shard: ``(offset, run_copies)`` when these copies are a slice of a larger run's.
+        threads: Threads of the world's compiled kernels (``None``: auto, see
+            :class:`spin_envs.world.BatchedWorld`); the results do not depend on it.
         **overrides: Scenario config fields (``n_agents=…``).
     """
 
@@ -101,6 +104,7 @@ class BatchedSwarmEnv(EnvBase):
         agent_credit: bool = False,
         coverage_credit: str = "difference",
         shard: tuple[int, int] | None = None,
+        threads: int | None = None,
         **overrides: Any,
     ) -> None:
         if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
@@ -116,7 +120,7 @@ class BatchedSwarmEnv(EnvBase):
         # A one-copy env describes the spaces; the copies themselves live in ``world``.
         self.template: SwarmEnv = spin_envs.make(scenario, **overrides).unwrapped
         base = self.template
-        self.world = BatchedWorld(base.scenario, base.config, n_envs)
+        self.world = BatchedWorld(base.scenario, base.config, n_envs, threads=threads)
         self.scenario_name = base.scenario_name
         self.n_envs = n_envs
         self.n_agents = base.config.n_agents

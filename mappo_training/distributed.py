@@ -60,6 +60,7 @@ def _shard_env(spec: dict[str, Any], worker: int, workers: int, run_copies: int,
         agent_credit=spec["agent_credit"],
         coverage_credit=spec["coverage_credit"],
         shard=(worker * size, run_copies),
+        threads=1,  # one worker per core already: threads of its own would oversubscribe them
         **spec["config"],
     )
     env.episode_counter = rounds_done * size

@@ -43,6 +43,8 @@ class SwarmVectorEnv(VectorEnv):
         noise_sigma: Gaussian observation noise (per copy, its own seeded stream).
         dropout_rate: Coordinate dropout (per copy, its own seeded stream).
         autoreset_mode: ``"next_step"`` (default) or ``"same_step"`` (see the module doc).
+        threads: Threads of the world's compiled kernels (``None``: auto, see
+            :class:`~spin_envs.world.BatchedWorld`); any number gives the same results.
         **overrides: Config fields of the scenario.
     """
 
@@ -54,6 +56,7 @@ class SwarmVectorEnv(VectorEnv):
         noise_sigma: float = 0.0,
         dropout_rate: float = 0.0,
         autoreset_mode: str | AutoresetMode = "next_step",
+        threads: int | None = None,
         **overrides: Any,
     ) -> None:
         entry = REGISTRY[resolve_id(env_id)]
@@ -63,7 +66,7 @@ class SwarmVectorEnv(VectorEnv):
         if mode not in _MODES:
             raise ValueError(f"autoreset_mode={autoreset_mode!r} is invalid: expected one of {list(_MODES)}")
         self.autoreset_mode = _MODES[mode]
-        self.world = BatchedWorld(scenario, self.config, num_envs, stress_layers(noise_sigma, dropout_rate))
+        self.world = BatchedWorld(scenario, self.config, num_envs, stress_layers(noise_sigma, dropout_rate), threads)
         self.scenario = scenario
         self.num_envs = self.world.num_envs
         n, d = self.config.n_agents, self.world.obs_dim
@@ -158,6 +161,6 @@ def make_vec(env_id: str, num_envs: int = 1, **kwargs: Any) -> SwarmVectorEnv:
     Args:
         env_id: A registered id or a short scenario name.
         num_envs: Number of copies ``E``.
-        **kwargs: ``noise_sigma``, ``dropout_rate``, ``autoreset_mode`` and config fields.
+        **kwargs: ``noise_sigma``, ``dropout_rate``, ``autoreset_mode``, ``threads`` and config fields.
     """
     return SwarmVectorEnv(env_id, num_envs=num_envs, **kwargs)

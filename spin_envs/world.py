@@ -9,9 +9,10 @@ same seed plays, whatever the other copies do.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import functools
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Concatenate, ParamSpec, TypeVar
 
 import numpy as np
 from gymnasium.utils import seeding
@@ -51,6 +52,23 @@ class Stress:
         return key
 
 
+P = ParamSpec("P")
+R = TypeVar("R")
+
+
+def _on_threads(method: Callable[Concatenate[BatchedWorld, P], R]) -> Callable[Concatenate[BatchedWorld, P], R]:
+    """Run ``method`` with the kernels on the world's threads (:func:`spin_envs.kernels.using_threads`)."""
+
+    def run(self: BatchedWorld, /, *args: P.args, **kwargs: P.kwargs) -> R:
+        if self.threads == 1:
+            return method(self, *args, **kwargs)
+        with kernels.using_threads(self.threads):
+            return method(self, *args, **kwargs)
+
+    functools.update_wrapper(run, method)
+    return run
+
+
 class BatchedWorld:
     """``E`` independent copies of one scenario.
 
@@ -59,6 +77,11 @@ class BatchedWorld:
         config: Its config.
         num_envs: Number of copies ``E``.
         stress: Observation-stress layers, applied in order.
+        threads: Threads of the compiled kernels, each stepping a contiguous chunk of the
+            copies; results are the same bit for bit for any number. ``None`` (auto): every
+            thread numba may use (``NUMBA_NUM_THREADS``, by default the machine's cores) from
+            :data:`~spin_envs.kernels.parallel.AUTO_MIN_AGENT_COPIES` agent-copies ``E × N``
+            on, else one; never more than ``E``.
 
     Attributes:
         positions: ``(E, N, 2)`` true positions.
@@ -71,12 +94,18 @@ class BatchedWorld:
     """
 
     def __init__(
-        self, scenario: Scenario[Any], config: WorldConfig, num_envs: int = 1, stress: Sequence[Stress] = ()
+        self,
+        scenario: Scenario[Any],
+        config: WorldConfig,
+        num_envs: int = 1,
+        stress: Sequence[Stress] = (),
+        threads: int | None = None,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs={num_envs!r} is invalid: expected an integer >= 1")
         self.scenario, self.config, self.num_envs = scenario, config, int(num_envs)
         e, n = self.num_envs, config.n_agents
+        self.threads = kernels.resolve_threads(threads, e, n)
         self.n_targets = scenario.n_targets(config)
         self.obs_dim = core.obs_dim(self.n_targets, config.k_max)
         self.layout = core.observation_layout(self.n_targets, config.k_max)
@@ -108,6 +137,7 @@ class BatchedWorld:
             self.rngs[copy] = got
         return got
 
+    @_on_threads
     def reset(
         self,
         copies: Sequence[int] | NDArray[np.integer] | None = None,
@@ -173,6 +203,7 @@ class BatchedWorld:
         self.targets[copy] = self._targets_at(np.array([copy]))[0]
 
     # ------------------------------------------------------------------- step
+    @_on_threads
     def step(
         self, actions: NDArray[Any], reset: NDArray[np.bool_] | None = None, batched: bool = True
     ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_]]:
@@ -252,6 +283,7 @@ class BatchedWorld:
         self._counters[copies] = counters + np.uint64(1)
 
     # ------------------------------------------------------------ evaluation
+    @_on_threads
     def task_metric(self) -> FloatArray:
         """``(E,)`` primary task metric of each copy's true state."""
         return np.asarray(self.scenario.task_metric(self.positions, self.targets, self.config), dtype=np.float64)

@@ -14,21 +14,39 @@ Modules: :mod:`~spin_envs.kernels.grid` (the cell grid and the compile settings)
 :mod:`~spin_envs.kernels.motion` (velocity update, wall bounce, the vectorized exclusion),
 :mod:`~spin_envs.kernels.sequential` (the prototype's pair-by-pair exclusion),
 :mod:`~spin_envs.kernels.observe` (peer search and observations),
-:mod:`~spin_envs.kernels.points` (nearest targets, the action check, lattice owners) and
-:mod:`~spin_envs.kernels.stress` (observation noise and dropout).
+:mod:`~spin_envs.kernels.points` (nearest targets, the action check, lattice owners),
+:mod:`~spin_envs.kernels.stress` (observation noise and dropout) and
+:mod:`~spin_envs.kernels.parallel` (all of them on several threads, chunks of copies).
+
+The names exported here are the ones the rest of the package calls: each runs on the threads
+its caller asked for with :func:`~spin_envs.kernels.parallel.using_threads` (one by default),
+with results bit-identical for any thread count.
 """
 
 from spin_envs.kernels.grid import DENSE_MAX
-from spin_envs.kernels.motion import exclusion_vectorized, integrate
-from spin_envs.kernels.observe import nearest_peers, observe
-from spin_envs.kernels.points import action_status, nearest_points, nearest_two
-from spin_envs.kernels.sequential import PUSH_TOLERANCE, exclusion_sequential
-from spin_envs.kernels.stress import stress_observations
+from spin_envs.kernels.parallel import (
+    available_threads,
+    current_threads,
+    exclusion_sequential,
+    exclusion_vectorized,
+    integrate,
+    nearest_peers,
+    nearest_points,
+    nearest_two,
+    resolve_threads,
+    stress_observations,
+    using_threads,
+)
+from spin_envs.kernels.parallel import observe_all as observe
+from spin_envs.kernels.points import action_status
+from spin_envs.kernels.sequential import PUSH_TOLERANCE
 
 __all__ = [
     "DENSE_MAX",
     "PUSH_TOLERANCE",
     "action_status",
+    "available_threads",
+    "current_threads",
     "exclusion_sequential",
     "exclusion_vectorized",
     "integrate",
@@ -36,5 +54,7 @@ __all__ = [
     "nearest_points",
     "nearest_two",
     "observe",
+    "resolve_threads",
     "stress_observations",
+    "using_threads",
 ]

@@ -5,11 +5,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import NDArray
 
 from spin_envs.kernels.grid import jit
-
-FloatArray = NDArray[np.float64]
 
 
 @jit
@@ -58,7 +55,15 @@ def action_status(a):  # pragma: no cover - compiled
 
 
 @jit
-def _nearest_two(points, pos, first, second, owner):  # pragma: no cover - compiled
+def nearest_two_into(points, pos, first, second, owner):  # pragma: no cover - compiled
+    """Squared distances from each point to its nearest and second-nearest agent, and the nearest's index.
+
+    Args:
+        points: ``(P, 2)`` query points.
+        pos: ``(E, N, 2)`` agents.
+        first, second: ``(E, P)`` float64 outputs (``second`` is ``inf`` for a single agent).
+        owner: ``(E, P)`` int64 output, ties to the lower agent index.
+    """
     for e in range(pos.shape[0]):
         for p in range(points.shape[0]):
             best = np.inf
@@ -75,27 +80,3 @@ def _nearest_two(points, pos, first, second, owner):  # pragma: no cover - compi
                 elif d2 < runner:
                     runner = d2
             first[e, p], second[e, p], owner[e, p] = best, runner, who
-
-
-def nearest_two(points: FloatArray, positions: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
-    """Squared distances from each point to its nearest and second-nearest agent, and the nearest's index.
-
-    Args:
-        points: ``(P, 2)`` query points.
-        positions: ``(E, N, 2)`` agents.
-
-    Returns:
-        ``(first, second, owner)``, each ``(E, P)``; ties go to the lower agent index;
-        ``second`` is ``inf`` for a single agent.
-    """
-    e, p = positions.shape[0], points.shape[0]
-    first, second = np.empty((e, p)), np.empty((e, p))
-    owner = np.empty((e, p), np.int64)
-    _nearest_two(
-        np.ascontiguousarray(points, dtype=np.float64),
-        np.ascontiguousarray(positions, dtype=np.float64),
-        first,
-        second,
-        owner,
-    )
-    return first, second, owner

@@ -1,0 +1,292 @@
+"""The world's kernels on several threads: contiguous chunks of copies, one chunk per thread.
+
+Every kernel of the world treats its copies independently (each copy has its own scratch
+buffers and its own random stream), so running the serial kernel on ``T`` contiguous chunks
+of the copy axis at once gives exactly what one call over all copies gives: the same
+arithmetic in the same order for every copy, whatever ``T``. The chunked versions below are
+compiled with numba's ``parallel=True`` and a ``prange`` over the chunks; each chunk is one
+call of the serial kernel on views of the copy axis.
+
+The number of threads is a property of the caller (:func:`using_threads`, which
+:class:`~spin_envs.world.BatchedWorld` wraps around each reset and step), not a global: code
+outside it, and one copy (``E = 1``), always runs the serial kernels and never starts numba's
+thread pool. ``NUMBA_NUM_THREADS`` caps what can be asked for (numba's own rule).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import numba
+import numpy as np
+from numba import prange
+from numpy.typing import NDArray
+
+from spin_envs.kernels import motion, points, sequential, stress
+from spin_envs.kernels.observe import nearest_peers as serial_nearest_peers
+from spin_envs.kernels.observe import observe as serial_observe
+
+__all__ = [
+    "AUTO_MIN_AGENT_COPIES",
+    "available_threads",
+    "current_threads",
+    "exclusion_sequential",
+    "exclusion_vectorized",
+    "integrate",
+    "nearest_peers",
+    "nearest_points",
+    "nearest_two",
+    "observe_all",
+    "resolve_threads",
+    "stress_observations",
+    "using_threads",
+]
+
+FloatArray = NDArray[np.float64]
+
+pjit = numba.njit(cache=True, nogil=True, parallel=True)
+
+_state = threading.local()
+# numba's default threading layer (workqueue) aborts the process when two Python threads
+# launch parallel kernels at once: chunked launches take turns.
+_launch = threading.Lock()
+
+
+def available_threads() -> int:
+    """The most threads a world may use: numba's ``NUMBA_NUM_THREADS`` (by default the machine's cores)."""
+    return int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]  # numba sets it at import
+
+
+def current_threads() -> int:
+    """The threads the kernels called from this thread use now (1 outside :func:`using_threads`)."""
+    return int(getattr(_state, "threads", 1))
+
+
+@contextmanager
+def using_threads(threads: int) -> Iterator[None]:
+    """Run the kernels called inside on ``threads`` threads (chunks of copies); restores what was before.
+
+    Args:
+        threads: ``1 <= threads <= available_threads()``.
+    """
+    if not 1 <= threads <= available_threads():
+        raise ValueError(f"threads={threads!r} is invalid: expected an integer in [1, {available_threads()}]")
+    before = current_threads()
+    _state.threads = threads
+    # numba's own thread count is per calling thread too; touch it only when threads are used,
+    # so that serial code never starts numba's thread pool.
+    numba_before = numba.get_num_threads() if threads > 1 else None
+    if numba_before is not None:
+        numba.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        _state.threads = before
+        if numba_before is not None:
+            numba.set_num_threads(numba_before)
+
+
+#: Auto mode uses every available thread from this many agent-copies (``E × N``) on: below it
+#: a step is too short for the threads' start-up to pay.
+AUTO_MIN_AGENT_COPIES = 2048
+
+
+def resolve_threads(threads: int | None, copies: int, agents: int) -> int:
+    """The threads a world of ``copies`` copies of ``agents`` agents steps on.
+
+    Args:
+        threads: ``None`` (auto: :func:`available_threads` from
+            :data:`AUTO_MIN_AGENT_COPIES` agent-copies on, else 1) or an integer in
+            ``[1, available_threads()]``.
+        copies: ``E``; more threads than copies are never used.
+        agents: ``N``.
+    """
+    most = available_threads()
+    if threads is None:
+        wanted = most if copies >= 2 and copies * agents >= AUTO_MIN_AGENT_COPIES else 1
+    elif isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not 1 <= threads <= most:
+        raise ValueError(
+            f"threads={threads!r} is invalid: expected None (auto) or an integer in [1, {most}] "
+            "(NUMBA_NUM_THREADS caps it)"
+        )
+    else:
+        wanted = int(threads)
+    return max(1, min(wanted, copies))
+
+
+def _chunks(copies: int) -> int:
+    threads = current_threads()
+    return min(threads, copies) if threads > 1 else 1
+
+
+# ----------------------------------------------------------------- chunked kernels
+@pjit
+def _integrate_chunks(pos, vel, act, retention, gain, max_speed, side, wall_bounce, chunks):  # pragma: no cover
+    e = pos.shape[0]
+    for c in prange(chunks):
+        lo, hi = c * e // chunks, (c + 1) * e // chunks
+        motion.integrate(pos[lo:hi], vel[lo:hi], act[lo:hi], retention, gain, max_speed, side, wall_bounce)
+
+
+@pjit
+def _vectorized_chunks(pos, vel, gap, factor, side, wall_bounce, sweeps, chunks):  # pragma: no cover
+    e = pos.shape[0]
+    for c in prange(chunks):
+        lo, hi = c * e // chunks, (c + 1) * e // chunks
+        motion.exclusion_vectorized(pos[lo:hi], vel[lo:hi], gap, factor, side, wall_bounce, sweeps)
+
+
+@pjit
+def _sequential_chunks(pos, vel, gap, factor, side, sweeps, chunks):  # pragma: no cover
+    e = pos.shape[0]
+    for c in prange(chunks):
+        lo, hi = c * e // chunks, (c + 1) * e // chunks
+        sequential.exclusion_sequential(pos[lo:hi], vel[lo:hi], gap, factor, side, sweeps)
+
+
+@pjit
+def _peers_chunks(pos, radius, k, side, index, mask, chunks):  # pragma: no cover
+    e = pos.shape[0]
+    for c in prange(chunks):
+        lo, hi = c * e // chunks, (c + 1) * e // chunks
+        serial_nearest_peers(pos[lo:hi], radius, k, side, index[lo:hi], mask[lo:hi])
+
+
+@pjit
+def _observe_chunks(pos, vel, tgt, radius, k, side, obs, chunks):  # pragma: no cover
+    e = pos.shape[0]
+    for c in prange(chunks):
+        lo, hi = c * e // chunks, (c + 1) * e // chunks
+        serial_observe(pos[lo:hi], vel[lo:hi], tgt[lo:hi], radius, k, side, obs[lo:hi])
+
+
+@pjit
+def _stress_chunks(obs, keys, counters, kind, level, peer_start, mask_start, low, high, chunks):  # pragma: no cover
+    e = obs.shape[0]
+    for c in prange(chunks):
+        lo, hi = c * e // chunks, (c + 1) * e // chunks
+        stress.stress_observations(
+            obs[lo:hi], keys[lo:hi], counters[lo:hi], kind, level, peer_start, mask_start, low, high
+        )
+
+
+@pjit
+def _nearest_points_chunks(pos, pts, dist, owner, chunks):  # pragma: no cover
+    e = pos.shape[0]
+    for c in prange(chunks):
+        lo, hi = c * e // chunks, (c + 1) * e // chunks
+        points.nearest_points(pos[lo:hi], pts[lo:hi], dist[lo:hi], owner[lo:hi])
+
+
+@pjit
+def _nearest_two_chunks(pts, pos, first, second, owner, chunks):  # pragma: no cover
+    e = pos.shape[0]
+    for c in prange(chunks):
+        lo, hi = c * e // chunks, (c + 1) * e // chunks
+        points.nearest_two_into(pts, pos[lo:hi], first[lo:hi], second[lo:hi], owner[lo:hi])
+
+
+# ------------------------------------------------------------------ dispatch
+# Each function has the serial kernel's signature and result; it runs the chunked version
+# when the caller asked for threads and there is more than one copy.
+def integrate(
+    pos: Any, vel: Any, act: Any, retention: float, gain: float, max_speed: float, side: float, wall_bounce: float
+) -> None:
+    """:func:`spin_envs.kernels.motion.integrate` on the caller's threads."""
+    chunks = _chunks(pos.shape[0])
+    if chunks > 1:
+        with _launch:
+            _integrate_chunks(pos, vel, act, retention, gain, max_speed, side, wall_bounce, chunks)
+    else:
+        motion.integrate(pos, vel, act, retention, gain, max_speed, side, wall_bounce)
+
+
+def exclusion_vectorized(
+    pos: Any, vel: Any, gap: float, factor: float, side: float, wall_bounce: float, sweeps: int
+) -> None:
+    """:func:`spin_envs.kernels.motion.exclusion_vectorized` on the caller's threads."""
+    chunks = _chunks(pos.shape[0])
+    if chunks > 1:
+        with _launch:
+            _vectorized_chunks(pos, vel, gap, factor, side, wall_bounce, sweeps, chunks)
+    else:
+        motion.exclusion_vectorized(pos, vel, gap, factor, side, wall_bounce, sweeps)
+
+
+def exclusion_sequential(pos: Any, vel: Any, gap: float, factor: float, side: float, sweeps: int) -> None:
+    """:func:`spin_envs.kernels.sequential.exclusion_sequential` on the caller's threads."""
+    chunks = _chunks(pos.shape[0])
+    if chunks > 1 and 0.0 < side < np.inf:  # a bad side is refused by the serial kernel's message
+        with _launch:
+            _sequential_chunks(pos, vel, gap, factor, side, sweeps, chunks)
+    else:
+        sequential.exclusion_sequential(pos, vel, gap, factor, side, sweeps)
+
+
+def nearest_peers(pos: Any, radius: float, k: int, side: float, index: Any, mask: Any) -> None:
+    """:func:`spin_envs.kernels.observe.nearest_peers` on the caller's threads."""
+    chunks = _chunks(pos.shape[0])
+    if chunks > 1:
+        with _launch:
+            _peers_chunks(pos, radius, k, side, index, mask, chunks)
+    else:
+        serial_nearest_peers(pos, radius, k, side, index, mask)
+
+
+def observe_all(pos: Any, vel: Any, tgt: Any, radius: float, k: int, side: float, obs: Any) -> None:
+    """:func:`spin_envs.kernels.observe.observe` on the caller's threads."""
+    chunks = _chunks(pos.shape[0])
+    if chunks > 1:
+        with _launch:
+            _observe_chunks(pos, vel, tgt, radius, k, side, obs, chunks)
+    else:
+        serial_observe(pos, vel, tgt, radius, k, side, obs)
+
+
+def stress_observations(
+    obs: Any, keys: Any, counters: Any, kind: int, level: float, peer_start: int, mask_start: int, low: Any, high: Any
+) -> None:
+    """:func:`spin_envs.kernels.stress.stress_observations` on the caller's threads."""
+    chunks = _chunks(obs.shape[0])
+    if chunks > 1:
+        with _launch:
+            _stress_chunks(obs, keys, counters, kind, level, peer_start, mask_start, low, high, chunks)
+    else:
+        stress.stress_observations(obs, keys, counters, kind, level, peer_start, mask_start, low, high)
+
+
+def nearest_points(pos: Any, pts: Any, dist: Any, owner: Any) -> None:
+    """:func:`spin_envs.kernels.points.nearest_points` on the caller's threads."""
+    chunks = _chunks(pos.shape[0])
+    if chunks > 1:
+        with _launch:
+            _nearest_points_chunks(pos, pts, dist, owner, chunks)
+    else:
+        points.nearest_points(pos, pts, dist, owner)
+
+
+def nearest_two(pts: FloatArray, positions: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
+    """Squared distances from each point to its nearest and second-nearest agent, and the nearest's index.
+
+    Args:
+        pts: ``(P, 2)`` query points.
+        positions: ``(E, N, 2)`` agents.
+
+    Returns:
+        ``(first, second, owner)``, each ``(E, P)``; ties go to the lower agent index;
+        ``second`` is ``inf`` for a single agent.
+    """
+    e, p = positions.shape[0], pts.shape[0]
+    first, second = np.empty((e, p)), np.empty((e, p))
+    owner = np.empty((e, p), np.int64)
+    args = (np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(positions, dtype=np.float64))
+    chunks = _chunks(e)
+    if chunks > 1:
+        with _launch:
+            _nearest_two_chunks(*args, first, second, owner, chunks)
+    else:
+        points.nearest_two_into(*args, first, second, owner)
+    return first, second, owner
