@@ -1,12 +1,15 @@
-"""Batched-world throughput: team-steps per second against VMAS and JaxMARL, side by side.
+"""Batched-world throughput on one thread and on every thread, against VMAS and JaxMARL, side by side.
 
 A *team-step* is one step of one copy (all ``N`` agents). spin-bench is timed through the
-Gymnasium vector env (``spin_envs.make_vec``), observations included, Tracking, both
-exclusion modes; VMAS 1.5 ``simple_spread`` through ``env.step`` on the CPU; JaxMARL's MPE
+Gymnasium vector env (``spin_envs.make_vec``), observations included, Tracking, vectorized
+exclusion (and the sequential one on one thread), with ``threads=1`` and with every thread
+numba may use (``NUMBA_NUM_THREADS``, by default the machine's cores); VMAS 1.5
+``simple_spread`` through ``env.step`` on the CPU, one torch thread; JaxMARL's MPE
 ``simple_spread`` (``SimpleSpreadMPE``) through a jitted, vmapped ``env.step`` and a
-``lax.scan`` rollout, in a separate interpreter (``--jaxmarl-python``; it needs its own
-environment because JaxMARL pins an older Gymnasium). Everything runs on one thread
-(``OMP_NUM_THREADS=1``, ``torch.set_num_threads(1)``, XLA's single-threaded Eigen).
+``lax.scan`` rollout on one XLA thread, in a separate interpreter (``--jaxmarl-python``, or
+this one when it has ``jaxmarl``: JaxMARL pins an older Gymnasium, so it usually lives in an
+environment of its own). VMAS is timed only up to ``--vmas-max-agents`` agent-copies
+``E × N`` (it takes minutes beyond), so that the default run stays short.
 
 Actions are drawn before the clock starts and episodes never end inside a timed block
 (resets off the clock, as VMAS, whose ``step`` never resets). Each figure is the best of
@@ -16,7 +19,7 @@ CPU time of the same block is printed beside the wall figure.
 Usage::
 
     OMP_NUM_THREADS=1 python benchmarks/vec_step.py
-    OMP_NUM_THREADS=1 python benchmarks/vec_step.py --jaxmarl-python /path/to/venv/bin/python --json out.json
+    OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=4 python benchmarks/vec_step.py --jaxmarl-python /path/to/venv/bin/python
 """
 
 from __future__ import annotations
@@ -86,12 +89,13 @@ def best_of(block: Callable[[], None], steps: int, repeats: int) -> tuple[float,
     return wall, cpu
 
 
-def time_spin(e: int, n: int, exclusion: str, steps: int, repeats: int) -> tuple[float, float]:
+def time_spin(e: int, n: int, exclusion: str, steps: int, repeats: int, threads: int = 1) -> tuple[float, float]:
     """Team-steps/s (wall, CPU) of ``make_vec("spin/Tracking-v0")`` at ``E`` copies of ``N`` agents."""
     side = 100.0 * (n / 10) ** 0.5 if n > 10 else 100.0
     vec = spin_envs.make_vec(
-        "spin/Tracking-v0", num_envs=e, n_agents=n, arena_size=side, exclusion=exclusion, max_cycles=10**9
-    )
+        "spin/Tracking-v0", num_envs=e, n_agents=n, arena_size=side, exclusion=exclusion, max_cycles=10**9,
+        threads=threads,
+    )  # fmt: skip
     vec.reset(seed=0)
     actions = np.random.default_rng(0).random((steps, e, n, 5)).astype(np.float32)
     vec.step(actions[0])  # compiled kernels are loaded before the clock starts
@@ -148,8 +152,8 @@ def plot(rows: list[dict[str, Any]], path: str) -> None:
     e = [r["E"] for r in rows]
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     series = {
-        "spin-bench, sequential exclusion": [r["sequential"][0] for r in rows],
-        "spin-bench, vectorized exclusion": [r["vectorized"][0] for r in rows],
+        "spin-bench, one thread": [r["one"][0] for r in rows],
+        f"spin-bench, {rows[0]['threads']} threads": [r["all"][0] for r in rows],
     }
     if all(r["vmas"] for r in rows):
         series["VMAS 1.5 simple_spread"] = [r["vmas"][0] for r in rows]
@@ -161,49 +165,73 @@ def plot(rows: list[dict[str, Any]], path: str) -> None:
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("copies E (N = 10 agents each)")
-    ax.set_ylabel("team-steps / s (wall, one thread)")
+    ax.set_ylabel("team-steps / s (wall)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
 
 
+def _jaxmarl_python(given: str | None) -> str | None:
+    if given:
+        return given
+    try:
+        import jaxmarl  # noqa: F401
+    except ImportError:
+        return None
+    return sys.executable
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=[1, 16, 256, 1024, 4096], help="copies E at N = 10")
-    parser.add_argument("--steps", type=int, default=40, help="steps per timed block")
-    parser.add_argument("--repeats", type=int, default=5, help="timed blocks per figure (the best is kept)")
+    parser.add_argument("--sizes", type=int, nargs="+", default=[1, 256, 1024, 4096], help="copies E at N = 10")
+    parser.add_argument("--large", type=int, nargs="+", default=[256], help="copies E at N = 100")
+    parser.add_argument("--steps", type=int, default=30, help="steps per timed block")
+    parser.add_argument("--repeats", type=int, default=3, help="timed blocks per figure (the best is kept)")
     parser.add_argument("--no-vmas", action="store_true", help="skip VMAS")
+    parser.add_argument(
+        "--vmas-max-agents", type=int, default=20_000, help="time VMAS only up to this many agent-copies E x N"
+    )
     parser.add_argument("--jaxmarl-python", default=None, help="python of an environment with jaxmarl and jax")
     parser.add_argument("--json", default=None, help="also write the figures to this JSON file")
     parser.add_argument("--figure", default=None, help="also plot team-steps/s against E to this PNG file")
     args = parser.parse_args(argv)
     if os.environ.get("OMP_NUM_THREADS") != "1":
-        print("note: set OMP_NUM_THREADS=1 for one-thread figures", file=sys.stderr)
-    print(f"# {platform.processor() or platform.machine()}, Python {platform.python_version()}, one thread")
-    jax = time_jaxmarl(args.jaxmarl_python, 10, args.sizes, args.steps, args.repeats) if args.jaxmarl_python else None
+        print("note: set OMP_NUM_THREADS=1 so that VMAS runs on one torch thread", file=sys.stderr)
+    threads = spin_envs.kernels.available_threads()
+    print(f"# {platform.processor() or platform.machine()}, Python {platform.python_version()}, {os.cpu_count()} cores")
+    jax_python = _jaxmarl_python(args.jaxmarl_python)
+    if jax_python is None:
+        print("# JaxMARL: not installed here (pip install jaxmarl jax, or --jaxmarl-python)")
+    jax = time_jaxmarl(jax_python, 10, args.sizes, args.steps, args.repeats) if jax_python else None
     rows: list[dict[str, Any]] = []
-    cases = [(e, 10) for e in args.sizes] + [(64, 100)]
-    header = "| E | N | spin sequential | spin vectorized | VMAS | JaxMARL step | JaxMARL scan | sequential / VMAS |"
+    cases = [(e, 10) for e in args.sizes] + [(e, 100) for e in args.large]
+    header = (
+        f"| E | N | spin, 1 thread | spin, {threads} threads | speed-up | spin sequential, 1 thread "
+        "| VMAS | JaxMARL step | JaxMARL scan |"
+    )
     print(header)
     print("|" + "---:|" * (header.count("|") - 1))
     for e, n in cases:
-        seq = time_spin(e, n, "sequential", args.steps, args.repeats)
-        vec = time_spin(e, n, "vectorized", args.steps, args.repeats)
-        vm = None if args.no_vmas else time_vmas(e, n, args.steps, args.repeats)
+        one = time_spin(e, n, "vectorized", args.steps, args.repeats, 1)
+        every = time_spin(e, n, "vectorized", args.steps, args.repeats, threads)
+        seq = time_spin(e, n, "sequential", args.steps, args.repeats, 1)
+        vmas_here = not args.no_vmas and e * n <= args.vmas_max_agents
+        vm = time_vmas(e, n, args.steps, args.repeats) if vmas_here else None
         jr = jax["rates"].get(str(e)) if jax and n == 10 else None
-        row = {"E": e, "N": n, "sequential": seq, "vectorized": vec, "vmas": vm, "jaxmarl": jr}
-        rows.append(row)
+        rows.append({"E": e, "N": n, "threads": threads, "one": one, "all": every, "sequential": seq, "vmas": vm,
+                     "jaxmarl": jr})  # fmt: skip
         cells = [
-            f"{seq[0]:,.0f} ({seq[1]:,.0f})",
-            f"{vec[0]:,.0f} ({vec[1]:,.0f})",
-            f"{vm[0]:,.0f} ({vm[1]:,.0f})" if vm else "–",
+            f"{one[0]:,.0f}",
+            f"{every[0]:,.0f}",
+            f"{every[0] / one[0]:.2f}×",
+            f"{seq[0]:,.0f}",
+            f"{vm[0]:,.0f}" if vm else "–",
             f"{jr['step']:,.0f}" if jr else "–",
             f"{jr['scan']:,.0f}" if jr else "–",
-            f"{seq[0] / vm[0]:.1f}×" if vm else "–",
         ]
         print(f"| {e} | {n} | " + " | ".join(cells) + " |", flush=True)
-    print("team-steps/s, wall clock (process CPU time); best of", args.repeats, "blocks of", args.steps, "steps")
+    print(f"team-steps/s, wall clock; best of {args.repeats} blocks of {args.steps} steps; – : not timed")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"rows": rows, "jax": jax and jax["jax"]}, fh, indent=1)
