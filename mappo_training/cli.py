@@ -78,6 +78,22 @@ def _parse_range(text: str | None) -> tuple[int, int] | None:
     return pair
 
 
+def _env_threads(text: str) -> int:
+    """``--env-threads``: an integer in ``[1, NUMBA_NUM_THREADS]``."""
+    from spin_envs.kernels import available_threads
+
+    most = available_threads()
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if not 1 <= value <= most:
+        raise argparse.ArgumentTypeError(
+            f"expected an integer in [1, {most}] (NUMBA_NUM_THREADS caps it), got {text!r}"
+        )
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="spin-mappo-train",
@@ -171,6 +187,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="T",
         help="torch threads of this process (default: 1; small networks train fastest on one)",
     )
+    parser.add_argument(
+        "--env-threads",
+        type=_env_threads,
+        default=None,
+        metavar="T",
+        help="threads of the collection env's compiled kernels (default: auto, every core from 2048 agent-copies "
+        "E x N on, else 1); the batches are the same for any number",
+    )
     parser.add_argument("--no-progress", action="store_true", help="hide the tqdm progress bar")
     return parser
 
@@ -242,6 +266,7 @@ def main(argv: list[str] | None = None) -> int:
             backend=args.backend,
             workers=args.workers,
             address=args.address,
+            env_threads=args.env_threads,
         )
         if args.resume and summary["start_iteration"] == summary["iteration"]:
             print(

@@ -90,9 +90,12 @@ class Trainer:
     Args:
         config: The run's configuration.
         out_dir: Folder for checkpoints and logs (created).
+        env_threads: Threads of the collection env's compiled kernels (``None``: auto, see
+            :class:`spin_envs.world.BatchedWorld`); not part of the config: the batches are the
+            same bit for bit for any number.
     """
 
-    def __init__(self, config: TrainConfig, out_dir: str | Path) -> None:
+    def __init__(self, config: TrainConfig, out_dir: str | Path, env_threads: int | None = None) -> None:
         set_composite_lp_aggregate(False).set()
         self.config = cfg = config
         self.out_dir = Path(out_dir)
@@ -106,6 +109,7 @@ class Trainer:
             coverage_credit=cfg.coverage_credit,
             n_agents=cfg.n_agents,
             max_cycles=cfg.max_cycles,
+            threads=env_threads,
         )
         self.env_info = env_info_of(self.env.template)
         self.actor_net = actor_net(
@@ -377,6 +381,7 @@ def train(
     backend: str = "local",
     workers: int = 2,
     address: str | None = None,
+    env_threads: int | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) a MAPPO run.
 
@@ -389,6 +394,7 @@ def train(
         stop_after_iterations: See :meth:`Trainer.run`.
         backend, workers, address: Where to collect (see :meth:`Trainer.run`); not part of the
             run's config, so a run may be resumed on another backend.
+        env_threads: Threads of the local collection env's kernels (see :class:`Trainer`).
 
     Raises:
         RunFolderError: before anything is written, for a fresh run into a non-empty folder, or
@@ -400,11 +406,11 @@ def train(
     if resume:
         payload = load_checkpoint(out / CHECKPOINT_NAME)
         saved = TrainConfig.from_dict(payload["config"])
-        trainer = Trainer(resumed_config(saved, config, out / CHECKPOINT_NAME, payload["iteration"]), out)
+        trainer = Trainer(resumed_config(saved, config, out / CHECKPOINT_NAME, payload["iteration"]), out, env_threads)
         trainer.restore(payload)
     else:
         require_empty(out)
-        trainer = Trainer(config, out)
+        trainer = Trainer(config, out, env_threads)
     return trainer.run(
         progress=progress,
         stop_after_iterations=stop_after_iterations,

@@ -149,3 +149,21 @@ def test_the_trainer_env_takes_the_option_and_its_ray_shards_use_one_thread() ->
     assert whole.world.threads == MOST  # auto: big enough for every thread
     shard = _shard_env(shard_spec(whole), 0, 2, whole.n_envs, 0)
     assert shard.n_envs * 10 >= AUTO_MIN_AGENT_COPIES and shard.world.threads == 1
+
+
+@pytest.mark.parametrize("given", ["0", str(MOST + 1), "two"])
+def test_the_trainer_command_refuses_a_bad_env_thread_count(given: str, capsys: pytest.CaptureFixture[str]) -> None:
+    from mappo_training.cli import build_parser
+
+    with pytest.raises(SystemExit) as exit_info:
+        build_parser().parse_args(["--scenario", "tracking", "--out", "run", "--env-threads", given])
+    assert exit_info.value.code == 2
+    assert f"expected an integer in [1, {MOST}] (NUMBA_NUM_THREADS caps it), got {given!r}" in capsys.readouterr().err
+
+
+def test_the_trainer_command_takes_an_env_thread_count(tmp_path: Path) -> None:
+    from mappo_training.cli import build_parser
+
+    required = ["--scenario", "tracking", "--out", str(tmp_path / "run")]
+    assert build_parser().parse_args([*required, "--env-threads", str(MOST)]).env_threads == MOST
+    assert build_parser().parse_args(required).env_threads is None
