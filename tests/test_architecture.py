@@ -304,7 +304,9 @@ def test_library_code_sets_no_torch_threads(package: str) -> None:
         for m in modules().values()
         if m.name.split(".")[0] == package
         for node in ast.walk(m.tree)
-        if isinstance(node, ast.Attribute) and node.attr == "set_num_threads"
+        if isinstance(node, ast.Attribute)
+        and node.attr == "set_num_threads"
+        and not (isinstance(node.value, ast.Name) and node.value.id == "numba")
     ]
     # The leaderboard's own worker processes choose their threads (leaderboard.execution.workers).
     assert set(calls) <= {c for c in calls if c.startswith("leaderboard.execution.workers:")}, calls
@@ -319,3 +321,17 @@ def test_mappo_training_sets_torch_threads_only_in_its_command_and_workers() -> 
         if isinstance(node, ast.Attribute) and node.attr == "set_num_threads"
     }
     assert calls <= {"mappo_training.cli", "mappo_training.distributed"}, calls
+
+
+def test_numba_threads_are_set_only_around_a_worlds_own_calls() -> None:
+    calls = {
+        m.name
+        for m in modules().values()
+        for node in ast.walk(m.tree)
+        if isinstance(node, ast.Attribute)
+        and node.attr == "set_num_threads"
+        and isinstance(node.value, ast.Name)
+        and node.value.id == "numba"
+    }
+    # spin_envs.kernels.parallel.using_threads sets them and restores what was before.
+    assert calls == {"spin_envs.kernels.parallel"}, calls
