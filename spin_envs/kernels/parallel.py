@@ -53,6 +53,10 @@ _state = threading.local()
 # numba's default threading layer (workqueue) aborts the process when two Python threads
 # launch parallel kernels at once: chunked launches take turns.
 _launch = threading.Lock()
+# How many using_threads() blocks are open in any thread: while none is, a dispatch costs one
+# global read before the serial kernel (the single env's step makes several).
+_open_blocks = [0]
+_blocks_lock = threading.Lock()
 
 
 def available_threads() -> int:
@@ -76,6 +80,8 @@ def using_threads(threads: int) -> Iterator[None]:
         raise ValueError(f"threads={threads!r} is invalid: expected an integer in [1, {available_threads()}]")
     before = current_threads()
     _state.threads = threads
+    with _blocks_lock:
+        _open_blocks[0] += 1
     # numba's own thread count is per calling thread too; touch it only when threads are used,
     # so that serial code never starts numba's thread pool.
     numba_before = numba.get_num_threads() if threads > 1 else None
@@ -85,6 +91,8 @@ def using_threads(threads: int) -> Iterator[None]:
         yield
     finally:
         _state.threads = before
+        with _blocks_lock:
+            _open_blocks[0] -= 1
         if numba_before is not None:
             numba.set_num_threads(numba_before)
 
@@ -196,7 +204,7 @@ def integrate(
     pos: Any, vel: Any, act: Any, retention: float, gain: float, max_speed: float, side: float, wall_bounce: float
 ) -> None:
     """:func:`spin_envs.kernels.motion.integrate` on the caller's threads."""
-    chunks = _chunks(pos.shape[0])
+    chunks = _chunks(pos.shape[0]) if _open_blocks[0] else 1
     if chunks > 1:
         with _launch:
             _integrate_chunks(pos, vel, act, retention, gain, max_speed, side, wall_bounce, chunks)
@@ -208,7 +216,7 @@ def exclusion_vectorized(
     pos: Any, vel: Any, gap: float, factor: float, side: float, wall_bounce: float, sweeps: int
 ) -> None:
     """:func:`spin_envs.kernels.motion.exclusion_vectorized` on the caller's threads."""
-    chunks = _chunks(pos.shape[0])
+    chunks = _chunks(pos.shape[0]) if _open_blocks[0] else 1
     if chunks > 1:
         with _launch:
             _vectorized_chunks(pos, vel, gap, factor, side, wall_bounce, sweeps, chunks)
@@ -218,7 +226,7 @@ def exclusion_vectorized(
 
 def exclusion_sequential(pos: Any, vel: Any, gap: float, factor: float, side: float, sweeps: int) -> None:
     """:func:`spin_envs.kernels.sequential.exclusion_sequential` on the caller's threads."""
-    chunks = _chunks(pos.shape[0])
+    chunks = _chunks(pos.shape[0]) if _open_blocks[0] else 1
     if chunks > 1 and 0.0 < side < np.inf:  # a bad side is refused by the serial kernel's message
         with _launch:
             _sequential_chunks(pos, vel, gap, factor, side, sweeps, chunks)
@@ -228,7 +236,7 @@ def exclusion_sequential(pos: Any, vel: Any, gap: float, factor: float, side: fl
 
 def nearest_peers(pos: Any, radius: float, k: int, side: float, index: Any, mask: Any) -> None:
     """:func:`spin_envs.kernels.observe.nearest_peers` on the caller's threads."""
-    chunks = _chunks(pos.shape[0])
+    chunks = _chunks(pos.shape[0]) if _open_blocks[0] else 1
     if chunks > 1:
         with _launch:
             _peers_chunks(pos, radius, k, side, index, mask, chunks)
@@ -238,7 +246,7 @@ def nearest_peers(pos: Any, radius: float, k: int, side: float, index: Any, mask
 
 def observe_all(pos: Any, vel: Any, tgt: Any, radius: float, k: int, side: float, obs: Any) -> None:
     """:func:`spin_envs.kernels.observe.observe` on the caller's threads."""
-    chunks = _chunks(pos.shape[0])
+    chunks = _chunks(pos.shape[0]) if _open_blocks[0] else 1
     if chunks > 1:
         with _launch:
             _observe_chunks(pos, vel, tgt, radius, k, side, obs, chunks)
@@ -250,7 +258,7 @@ def stress_observations(
     obs: Any, keys: Any, counters: Any, kind: int, level: float, peer_start: int, mask_start: int, low: Any, high: Any
 ) -> None:
     """:func:`spin_envs.kernels.stress.stress_observations` on the caller's threads."""
-    chunks = _chunks(obs.shape[0])
+    chunks = _chunks(obs.shape[0]) if _open_blocks[0] else 1
     if chunks > 1:
         with _launch:
             _stress_chunks(obs, keys, counters, kind, level, peer_start, mask_start, low, high, chunks)
@@ -260,7 +268,7 @@ def stress_observations(
 
 def nearest_points(pos: Any, pts: Any, dist: Any, owner: Any) -> None:
     """:func:`spin_envs.kernels.points.nearest_points` on the caller's threads."""
-    chunks = _chunks(pos.shape[0])
+    chunks = _chunks(pos.shape[0]) if _open_blocks[0] else 1
     if chunks > 1:
         with _launch:
             _nearest_points_chunks(pos, pts, dist, owner, chunks)
@@ -283,7 +291,7 @@ def nearest_two(pts: FloatArray, positions: FloatArray) -> tuple[FloatArray, Flo
     first, second = np.empty((e, p)), np.empty((e, p))
     owner = np.empty((e, p), np.int64)
     args = (np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(positions, dtype=np.float64))
-    chunks = _chunks(e)
+    chunks = _chunks(e) if _open_blocks[0] else 1
     if chunks > 1:
         with _launch:
             _nearest_two_chunks(*args, first, second, owner, chunks)
