@@ -103,7 +103,9 @@ def test_a_bad_thread_count_is_refused_with_its_range(threads: Any) -> None:
     with pytest.raises(ValueError, match=f"^{__import__('re').escape(message)}"):
         spin_envs.make_vec("tracking", num_envs=4, threads=threads)
     with pytest.raises(ValueError, match="NUMBA_NUM_THREADS caps it"):
-        BatchedWorld(spin_envs.get_scenario("tracking"), spin_envs.make("tracking").unwrapped.config, 4, (), threads)
+        BatchedWorld(
+            spin_envs.get_scenario("tracking"), spin_envs.make("tracking").unwrapped.config, 4, threads=threads
+        )
 
 
 def test_using_threads_restores_what_was_before_and_refuses_a_bad_count() -> None:
