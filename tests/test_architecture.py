@@ -292,7 +292,11 @@ def test_one_table_of_subcommands() -> None:
     for command in COMMANDS.values():
         assert isinstance(command, SubCommand)
         per_module.setdefault(type(command).__module__, []).append(command.name)
+    # One module per subcommand, but for the paper's sweeps, which share one study.
+    paper = per_module.pop("leaderboard.cli.paper")
+    assert sorted(paper) == ["diagnostics", "robustness", "run", "stress"], paper
     assert all(len(names) == 1 for names in per_module.values()), per_module
+    per_module["leaderboard.cli.paper"] = paper
     modules_here = {f"leaderboard.cli.{p.removesuffix('.py')}" for p in _counted(ROOT / "leaderboard" / "cli")}
     assert set(per_module) == modules_here - {"leaderboard.cli.base"}
 

@@ -1,7 +1,8 @@
 """``spin-leaderboard``: reproduce the paper's tables and figures, and score your own policy.
 
-One module per subcommand, each a :class:`~leaderboard.cli.base.SubCommand` (its flags and
-what it runs), registered in :data:`COMMANDS`; ``run`` is the default. The paper's studies:
+Each subcommand is a :class:`~leaderboard.cli.base.SubCommand` (its flags and what it runs),
+registered in :data:`COMMANDS`, in a module of its own (the paper's four sweeps, which share one
+study, together in :mod:`leaderboard.cli.paper`); ``run`` is the default. The paper's studies:
 ``run`` (Table 1), ``stress`` (Table 2), ``robustness`` (Figs 5–6), ``scaling`` (Fig 4,
 and ``--preset swarm``), ``tensor-bench`` (Fig 3) and ``diagnostics`` (Fig 2); beyond it:
 ``site`` (the web leaderboard), ``latency`` (controller cost), ``verify`` (a submission on
@@ -43,13 +44,10 @@ from leaderboard.cli.base import (  # noqa: E402
     sweep_config,
 )
 from leaderboard.cli.budget import Budget  # noqa: E402
-from leaderboard.cli.diagnostics import Diagnostics  # noqa: E402
 from leaderboard.cli.latency import Latency  # noqa: E402
-from leaderboard.cli.robustness import Robustness  # noqa: E402
-from leaderboard.cli.run import Run  # noqa: E402
+from leaderboard.cli.paper import Diagnostics, Robustness, Run, Stress  # noqa: E402
 from leaderboard.cli.scaling import Scaling  # noqa: E402
 from leaderboard.cli.site import Site  # noqa: E402
-from leaderboard.cli.stress import Stress  # noqa: E402
 from leaderboard.cli.tensor_bench import TensorBench  # noqa: E402
 from leaderboard.cli.verify import Verify  # noqa: E402
 from leaderboard.sandbox.factories import is_third_party  # noqa: E402
