@@ -6,6 +6,8 @@ Every error names the copy (in a batched world), the agent, the value and what i
 from __future__ import annotations
 
 import math
+import os
+import sys
 import warnings
 from typing import Any
 
@@ -85,6 +87,34 @@ def _points(name: str, value: Any, shape: tuple[int, ...], cfg: WorldConfig, ins
     return arr
 
 
+_PACKAGE = os.path.dirname(os.path.abspath(__file__)) + os.sep
+
+
+def caller_stacklevel() -> int:
+    """The ``stacklevel`` that makes a ``warnings.warn`` issued right after name the first caller outside spin_envs.
+
+    Counted from the function that calls this one, however many frames of the package (views,
+    wrappers) stand between it and the user's code.
+    """
+    level, frame = 1, sys._getframe(1)
+    while frame is not None and frame.f_code.co_filename.startswith(_PACKAGE):
+        frame, level = frame.f_back, level + 1
+    return level
+
+
+def known_reset_options(options: dict[str, Any] | None) -> dict[str, Any]:
+    """``options`` without the keys a world does not know, which are ignored with a ``UserWarning``."""
+    options = dict(options or {})
+    unknown = sorted(map(str, set(options) - set(RESET_KEYS)))
+    if unknown:
+        warnings.warn(
+            f"ignoring unknown reset option(s) {unknown}: expected one of {list(RESET_KEYS)}",
+            UserWarning,
+            stacklevel=caller_stacklevel(),
+        )
+    return {k: v for k, v in options.items() if k in RESET_KEYS}
+
+
 def check_reset_options(
     options: dict[str, Any] | None, cfg: WorldConfig, n_targets: int, max_cycles: int
 ) -> dict[str, NDArray[np.float64]]:
@@ -102,12 +132,7 @@ def check_reset_options(
         ValueError: naming the option, on a wrong shape, NaN/inf, points outside the arena,
             overlapping bodies, speeds above the cap, or both ``targets`` and ``target_path``.
     """
-    options = dict(options or {})
-    unknown = sorted(map(str, set(options) - set(RESET_KEYS)))
-    if unknown:
-        warnings.warn(
-            f"ignoring unknown reset option(s) {unknown}: expected one of {list(RESET_KEYS)}", UserWarning, stacklevel=4
-        )
+    options = known_reset_options(options)
     n = cfg.n_agents
     out: dict[str, NDArray[np.float64]] = {}
     if "positions" in options:

@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from spin_envs.env import build_config
 from spin_envs.registry import REGISTRY, resolve_id
 from spin_envs.scenarios.base import FloatArray
+from spin_envs.validation import known_reset_options
 from spin_envs.world import BatchedWorld
 from spin_envs.wrappers import stress_layers
 
@@ -116,7 +117,13 @@ class SwarmVectorEnv(VectorEnv):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed has {len(seeds)} entries: expected one per copy ({self.num_envs})")
-        per_copy = [{k: np.asarray(v)[e] for k, v in options.items()} for e in copies.tolist()]
+        stacked = {k: np.asarray(v) for k, v in known_reset_options(options).items()}
+        for key, value in stacked.items():
+            if value.ndim == 0 or value.shape[0] != self.num_envs:
+                raise ValueError(
+                    f"options[{key!r}] has shape {value.shape}: expected a leading axis of {self.num_envs} copies"
+                )
+        per_copy = [{k: v[e] for k, v in stacked.items()} for e in copies.tolist()]
         self.world.reset(copies, [seeds[e] for e in copies.tolist()], per_copy)
         self._autoreset[copies] = False
         return self.world.obs.copy(), {}

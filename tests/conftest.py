@@ -11,8 +11,11 @@ from __future__ import annotations
 
 import os
 
-from hypothesis import settings
-
-settings.register_profile("deterministic", derandomize=True, database=None, print_blob=True)
-settings.register_profile("explore", derandomize=False)
-settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
+try:
+    from hypothesis import settings
+except ImportError:  # an environment that runs a part of the suite without property tests (tests/benchmarl)
+    pass
+else:
+    settings.register_profile("deterministic", derandomize=True, database=None, print_blob=True)
+    settings.register_profile("explore", derandomize=False)
+    settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))

@@ -350,3 +350,20 @@ def test_a_one_step_horizon_truncates_after_the_first_step() -> None:
     env2.reset_arrays(seed=0)
     assert env2.step_arrays(np.zeros((10, 5)))[2] is False
     assert env2.step_arrays(np.zeros((10, 5)))[2] is True
+
+
+@pytest.mark.parametrize("how", ["single", "vector"])
+def test_the_unknown_reset_option_warning_names_the_callers_line(how: str) -> None:
+    env = spin_envs.make("tracking") if how == "single" else spin_envs.make_vec("tracking", num_envs=2)
+    with pytest.warns(UserWarning, match=r"^ignoring unknown reset option\(s\) \['bogus'\]: expected one of ") as got:
+        env.reset(seed=0, options={"bogus": 1})
+    assert [w.filename for w in got] == [__file__]
+
+
+@pytest.mark.parametrize("value", [np.zeros((10, 2)), 1.0, np.zeros((3, 10, 2))])
+def test_a_vector_reset_option_without_one_entry_per_copy_is_refused(value: Any) -> None:
+    env = spin_envs.make_vec("tracking", num_envs=2)
+    shape = np.asarray(value).shape
+    message = f"options['positions'] has shape {shape}: expected a leading axis of 2 copies"
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        env.reset(seed=0, options={"positions": value})
