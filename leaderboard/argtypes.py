@@ -1,15 +1,19 @@
-"""Argument types shared by the ``spin-leaderboard`` parsers.
+"""Argument types shared by the ``spin-leaderboard`` parsers, and the message for a mistyped flag.
 
 A check raises ``ValueError`` naming what is allowed; :func:`arg_type` turns that into
 argparse's ``ArgumentTypeError``, so the usage error reads ``argument --flag: <the message>``.
+:func:`unrecognized` words argparse's "unrecognized arguments" as the other usage errors are
+worded: what was given, what is allowed and the closest match.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
+
+from spin_envs.config import unknown_name
 
 
 def arg_type(check: Callable[[str], Any]) -> Callable[[str], Any]:
@@ -23,6 +27,27 @@ def arg_type(check: Callable[[str], Any]) -> Callable[[str], Any]:
 
     parse.__name__ = getattr(check, "__name__", "value")
     return parse
+
+
+def unrecognized(parser: argparse.ArgumentParser, extras: Sequence[str]) -> str:
+    """The usage error for arguments ``parser`` did not take (``parse_known_args``'s leftovers).
+
+    Args:
+        parser: The parser that left them (a subcommand's, so that its own flags are listed).
+        extras: The arguments left over, in order.
+
+    Returns:
+        For the first unknown option: ``unknown option '--sedes': expected one of --preset,
+        …, --no-figures. Did you mean '--seeds'?``; with no option among them, argparse's own
+        ``unrecognized arguments: …``.
+    """
+    # argparse has no public list of a parser's options; its actions are the documented way in.
+    options = [s for action in parser._actions for s in action.option_strings if s.startswith("--")]
+    for extra in extras:
+        if extra.startswith("-") and extra != "-":
+            given = extra.partition("=")[0]
+            return unknown_name("option", given, options)
+    return f"unrecognized arguments: {' '.join(extras)}"
 
 
 def positive_int(text: str) -> int:

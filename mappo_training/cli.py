@@ -24,6 +24,7 @@ from typing import Any
 
 import spin_envs
 from mappo_training.config import TrainConfig
+from spin_envs.config import did_you_mean, unknown_name
 
 
 def _scenario(text: str) -> str:
@@ -47,7 +48,8 @@ def _scenario(text: str) -> str:
     except (KeyError, ValueError, TypeError):
         raise argparse.ArgumentTypeError(
             f"unknown scenario {name!r}: expected one of {spin_envs.scenario_names()}, a registered id "
-            f"{sorted(spin_envs.REGISTRY)} or module:id"
+            f"{sorted(spin_envs.REGISTRY)} or module:id."
+            + did_you_mean(name, [*spin_envs.scenario_names(), *spin_envs.REGISTRY])
         ) from None
 
 
@@ -175,6 +177,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _unrecognized(parser: argparse.ArgumentParser, extras: list[str]) -> str:
+    """The usage error for leftover arguments: the first unknown option, the options and the closest one."""
+    # argparse has no public list of a parser's options; its actions are the documented way in.
+    options = [s for action in parser._actions for s in action.option_strings if s.startswith("--")]
+    unknown = [e.partition("=")[0] for e in extras if e.startswith("-") and e != "-"]
+    if not unknown:
+        return f"unrecognized arguments: {' '.join(extras)}"
+    return unknown_name("option", unknown[0], options)
+
+
 def _report(summary: dict[str, Any]) -> str:
     ev = summary.get("eval") or {}
     fields = ("final_mean", "final_std", "initial_mean", "lloyd_final_mean", "lloyd_initial_mean")
@@ -192,7 +204,9 @@ def main(argv: list[str] | None = None) -> int:
         or a ``--resume`` that would change the run.
     """
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extras = parser.parse_known_args(argv)
+    if extras:
+        parser.error(_unrecognized(parser, extras))  # exits with status 2
     try:
         overrides = _parse_set(args.set)
         validated_n = _parse_range(args.validated_n)

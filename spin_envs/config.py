@@ -7,9 +7,10 @@ keyword overrides with :func:`dataclasses.replace`, so a misspelled key is an er
 
 from __future__ import annotations
 
+import difflib
 import math
 import numbers
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, fields
 from typing import Any, ClassVar, Literal
 
@@ -47,6 +48,38 @@ def alternatives(values: Sequence[str]) -> str:
     """The allowed values for :func:`require`'s message: ``'a', 'b' or 'c'``."""
     quoted = [repr(v) for v in values]
     return quoted[0] if len(quoted) == 1 else f"{', '.join(quoted[:-1])} or {quoted[-1]}"
+
+
+def did_you_mean(value: str, known: Iterable[str]) -> str:
+    """The end of an "unknown name" message: ``" Did you mean 'run'?"`` for the closest of ``known``, or ``""``.
+
+    Args:
+        value: The name given.
+        known: The names allowed.
+
+    Returns:
+        A sentence with a leading space naming up to three close matches, or an empty string
+        when none is close.
+    """
+    # Flags are compared without their dashes, which every one shares and which would make
+    # '--outt' look as close to '--from' as to '--out'.
+    bare = {name.lstrip("-"): name for name in known}
+    close = difflib.get_close_matches(str(value).lstrip("-"), list(bare), n=3)
+    return f" Did you mean {' or '.join(repr(bare[c]) for c in close)}?" if close else ""
+
+
+def unknown_name(kind: str, value: str, known: Sequence[str]) -> str:
+    """The message for a name that is not one of ``known``: what it is, the names allowed and the closest.
+
+    Args:
+        kind: What was named (``"subcommand"``, ``"option"``).
+        value: The name given.
+        known: The names allowed, in the order to list them.
+
+    Returns:
+        ``unknown subcommand 'rnu': expected one of run, stress, …. Did you mean 'run'?``
+    """
+    return f"unknown {kind} {value!r}: expected one of {', '.join(known)}." + did_you_mean(value, known)
 
 
 def is_int(value: Any) -> bool:

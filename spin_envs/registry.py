@@ -8,13 +8,13 @@ its batched Gymnasium vector env, and ``gymnasium.make(id)`` its centralised sin
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium
 import pettingzoo
 
+from spin_envs.config import did_you_mean
 from spin_envs.env import SwarmEnv, build_config
 from spin_envs.scenarios.base import Scenario
 from spin_envs.scenarios.coverage import CoverageEnv
@@ -132,9 +132,10 @@ def resolve_id(env_id: str) -> str:
     if env_id in SCENARIO_IDS:
         return SCENARIO_IDS[env_id]
     known = [*REGISTRY, *SCENARIO_IDS]
-    close = difflib.get_close_matches(str(env_id), known, n=3, cutoff=0.5)
-    hint = f" Did you mean {' or '.join(map(repr, close))}?" if close else ""
-    raise ValueError(f"unknown env id {env_id!r}: expected one of {sorted(REGISTRY)} or {sorted(SCENARIO_IDS)}.{hint}")
+    raise ValueError(
+        f"unknown env id {env_id!r}: expected one of {sorted(REGISTRY)} or {sorted(SCENARIO_IDS)}."
+        + did_you_mean(env_id, known)
+    )
 
 
 def make(

@@ -30,6 +30,7 @@ import sys  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+from leaderboard.argtypes import unrecognized  # noqa: E402
 from leaderboard.cli.ablation import Ablation  # noqa: E402
 from leaderboard.cli.base import (  # noqa: E402
     EXIT_CODES,
@@ -53,6 +54,7 @@ from leaderboard.cli.stress import Stress  # noqa: E402
 from leaderboard.cli.tensor_bench import TensorBench  # noqa: E402
 from leaderboard.cli.verify import Verify  # noqa: E402
 from leaderboard.sandbox.factories import is_third_party  # noqa: E402
+from spin_envs.config import unknown_name  # noqa: E402
 
 __all__ = [
     "COMMANDS",
@@ -153,9 +155,15 @@ def _policy_path(args: argparse.Namespace) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``spin-leaderboard`` and ``python -m leaderboard``; returns an :data:`EXIT_CODES` status."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    if argv and not argv[0].startswith("-") and argv[0] not in COMMANDS:  # no subcommand takes a positional
+        parser.error(unknown_name("subcommand", argv[0], list(COMMANDS)))
     if not argv or (argv[0] not in COMMANDS and argv[0] not in ("-h", "--help")):
         argv = ["run", *argv]
-    args = build_parser().parse_args(argv)
+    args, extras = parser.parse_known_args(argv)
+    if extras:
+        command_parser = COMMANDS[args.study].create(argparse.ArgumentParser(prog=parser.prog).add_subparsers())
+        command_parser.error(unrecognized(command_parser, extras))
     _policy_path(args)
     return COMMANDS[args.study].execute(args, argv)
 

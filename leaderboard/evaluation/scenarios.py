@@ -20,6 +20,7 @@ from collections.abc import Iterable
 from typing import NamedTuple
 
 import spin_envs
+from spin_envs.config import did_you_mean
 from spin_envs.scenarios.base import Scenario
 
 __all__ = [
@@ -51,7 +52,8 @@ def resolve(name: str) -> Scenario:
     except (KeyError, ValueError, TypeError):
         raise ValueError(
             f"unknown scenario {name!r}: expected one of {spin_envs.scenario_names()} or a registered id "
-            f"{sorted(spin_envs.REGISTRY)} (spin_envs.register adds one)"
+            f"{sorted(spin_envs.REGISTRY)} (spin_envs.register adds one)."
+            + did_you_mean(name, [*spin_envs.scenario_names(), *spin_envs.REGISTRY])
         ) from None
 
 

@@ -44,3 +44,24 @@ def test_a_bad_scenario_is_a_usage_error(
         _scenario(given, tmp_path)
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_a_mistyped_flag_lists_the_flags_and_suggests_the_closest(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from mappo_training.cli import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--scenario", "tracking", "--out", str(tmp_path), "--frmaes", "96"])
+    assert exit_info.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        "spin-mappo-train: error: unknown option '--frmaes': expected one of --help, --scenario, --frames, --seed, "
+        "--out, --n-agents, --resume, --set, --export, --validated-n, --snapshots, --backend, --workers, --address, "
+        "--threads, --no-progress. Did you mean '--frames'?"
+    )
+
+
+def test_a_mistyped_scenario_names_the_closest(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        _scenario("trackin", tmp_path)
+    assert capsys.readouterr().err.strip().endswith("or module:id. Did you mean 'tracking'?")
