@@ -15,7 +15,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
-from spin_envs.config import WorldConfig
+from spin_envs.config import WorldConfig, did_you_mean
 from spin_envs.scenarios.base import FloatArray, Scenario
 from spin_envs.world import BatchedWorld
 
@@ -25,10 +25,15 @@ def build_config(config_cls: type[WorldConfig], config: WorldConfig | None, over
     base = config if config is not None else config_cls()
     if not isinstance(base, config_cls):
         raise TypeError(f"config must be a {config_cls.__name__}, got {type(base).__name__}")
-    unknown = sorted(set(overrides) - set(config_cls.field_names()))
+    names = config_cls.field_names()
+    unknown = sorted(set(overrides) - set(names))
     if unknown:
+        # Python's own wording as well: wrappers (TorchRL's GymEnv probing with frameskip=) read
+        # "unexpected keyword argument 'name'" to learn that the env does not take an argument.
+        unexpected = " and ".join(f"an unexpected keyword argument {key!r}" for key in unknown)
         raise TypeError(
-            f"unknown option(s) {unknown} for {config_cls.__name__}; valid options: {config_cls.field_names()}"
+            f"unknown option(s) {unknown} for {config_cls.__name__}: {config_cls.__name__}.__init__() got "
+            f"{unexpected}; valid options: {names}." + "".join(did_you_mean(key, names) for key in unknown)
         )
     return dataclasses.replace(base, **overrides) if overrides else base
 

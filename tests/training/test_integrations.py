@@ -1,4 +1,5 @@
-"""Other trainers on spin_envs: an RLlib PPO run with one shared policy, and BenchMARL's import error.
+"""Other trainers on spin_envs: TorchRL's stock Gymnasium wrappers, an RLlib PPO run with one shared policy,
+and BenchMARL's import error.
 
 BenchMARL's own tests live in tests/benchmarl (they need the ``[benchmarl]`` extra's
 environment); here the main environment checks what a user without it is told.
@@ -20,6 +21,37 @@ def test_benchmarl_task_without_benchmarl_names_the_extra(monkeypatch):
     monkeypatch.delitem(sys.modules, "mappo_training.benchmarl_task", raising=False)
     with pytest.raises(ImportError, match=r"spin-bench\[benchmarl\].*docs/benchmarl.md"):
         importlib.import_module("mappo_training.benchmarl_task")
+
+
+def test_torchrl_gym_env_makes_and_rolls_out_a_registered_id():
+    from torchrl.envs import GymEnv
+
+    env = GymEnv("spin/Tracking-v0")  # probes with frameskip=, which the config refuses in Python's words
+    assert env.reset()["observation"].shape == (10, env.observation_spec["observation"].shape[-1])
+    rollout = env.rollout(4)
+    assert rollout.batch_size == (4,)
+    assert rollout["next", "reward"].shape == (4, 1)
+
+
+def test_unknown_config_fields_are_refused_in_pythons_words_too():
+    with pytest.raises(TypeError) as err:
+        spin_envs.make("tracking", frameskip=1, n_agent=3)
+    message = str(err.value)
+    assert "unexpected keyword argument 'frameskip'" in message
+    assert "unexpected keyword argument 'n_agent'" in message
+    assert "unknown option(s) ['frameskip', 'n_agent'] for TrackingConfig" in message
+    assert "valid options: ['n_agents', 'arena_size'," in message and message.endswith("Did you mean 'n_agents'?")
+
+
+def test_torchrl_gym_wrapper_over_make_vec_needs_same_step_autoreset():
+    from torchrl.envs import GymWrapper
+
+    env = GymWrapper(spin_envs.make_vec("spin/Tracking-v0", num_envs=3, max_cycles=3, autoreset_mode="same_step"))
+    rollout = env.rollout(5, break_when_any_done=False)  # through a truncation and its reset
+    assert rollout.batch_size == (3, 5)
+    assert rollout["next", "truncated"][:, 2].all()
+    with pytest.raises(RuntimeError, match="SAME_STEP"):
+        GymWrapper(spin_envs.make_vec("spin/Tracking-v0", num_envs=3))
 
 
 @pytest.mark.slow
