@@ -342,7 +342,9 @@ def check_compatible(
 
     Args:
         payload: A validated checkpoint.
-        scenario, n_agents, obs_dim: The env the policy is about to act in.
+        scenario: The scenario of the env the policy is about to act in.
+        n_agents: That env's number of agents.
+        obs_dim: That env's observation size per agent.
         where: What the checkpoint is, for messages.
         allow_other_n: The caller knowingly runs it outside its validated range: no warning.
         arena_size: The env's arena side; ``None`` skips the arena check.

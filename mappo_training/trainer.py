@@ -387,8 +387,10 @@ def train(
         resume: Continue from ``out_dir/checkpoint.pt`` (its iteration, optimiser and RNG states).
         progress: Show a tqdm bar.
         stop_after_iterations: See :meth:`Trainer.run`.
-        backend, workers, address: Where to collect (see :meth:`Trainer.run`); not part of the
-            run's config, so a run may be resumed on another backend.
+        backend: Where to collect (see :meth:`Trainer.run`); like ``workers`` and ``address``
+            not part of the run's config, so a run may be resumed on another backend.
+        workers: Ray workers, with ``backend="ray"``.
+        address: A running Ray cluster's address, with ``backend="ray"``.
 
     Raises:
         RunFolderError: before anything is written, for a fresh run into a non-empty folder, or

@@ -9,7 +9,11 @@ from pathlib import Path
 from leaderboard.cli.base import SubCommand, usage_error
 from leaderboard.reports.site import build_site
 
-__all__ = ["Site"]
+__all__ = ["DEFAULT_SITE", "Site"]
+
+#: Where the site goes without ``--out``: beside the other subcommands' ``results/<subcommand>``,
+#: not into the current folder (where ``mkdocs build`` writes the documentation's ``site/``).
+DEFAULT_SITE = Path("results") / "site"
 
 
 class Site(SubCommand):
@@ -29,13 +33,16 @@ class Site(SubCommand):
             help="result folders written by spin-leaderboard (run, stress, ..., latency, verify)",
         )
         parser.add_argument(
-            "--out", type=Path, default=Path("site"), metavar="SITE", help="site folder (default: site)"
+            "--out", type=Path, default=None, metavar="SITE", help=f"site folder (default: {DEFAULT_SITE})"
         )
 
     def execute(self, args: argparse.Namespace, argv: Sequence[str]) -> int:
+        out = DEFAULT_SITE if args.out is None else args.out
         try:
-            index = build_site(args.folders, args.out)
+            index = build_site(args.folders, out)
         except ValueError as err:
             return usage_error(err)
-        print(f"wrote {index} ({len(args.folders)} result folders); open it in a browser, no server needed")
+        where = f"{index} (the default; --out SITE chooses another folder)" if args.out is None else f"{index}"
+        folders = f"{len(args.folders)} result folder{'' if len(args.folders) == 1 else 's'}"
+        print(f"wrote {where} from {folders}; open it in a browser, no server needed")
         return 0
