@@ -1,7 +1,8 @@
 """Running a plan of episodes: local worker processes or Ray, nothing else.
 
 Owns :func:`~leaderboard.execution.parallel.run_sweep` (resume from the store, run what is
-missing, collect failures) and its :class:`~leaderboard.execution.workers.WorkerPool`.
+missing, collect failures), its :class:`~leaderboard.execution.workers.WorkerPool` and its
+progress bar (:mod:`~leaderboard.execution.progress`).
 
 May import: :mod:`leaderboard.evaluation`, :mod:`leaderboard.storage`,
 :mod:`leaderboard.sandbox` and the foundation modules.

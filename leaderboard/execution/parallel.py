@@ -28,10 +28,9 @@ from dataclasses import dataclass, field
 from multiprocessing.connection import wait
 from typing import Any, Literal, cast
 
-from tqdm import tqdm
-
 from leaderboard.evaluation.evaluate import EpisodeSpec, provenance, run_episode
 from leaderboard.evaluation.records import record_problem
+from leaderboard.execution.progress import EpisodeBar, compile_notice
 from leaderboard.execution.workers import WorkerPool
 from leaderboard.sandbox.factories import PolicyError, is_third_party, policy_fingerprint
 from leaderboard.sandbox.host import Deadline, PolicyHost
@@ -237,7 +236,8 @@ def run_sweep(
         workers: Local worker processes (``process``), or CPUs of a local Ray instance (``ray``).
         backend: ``"process"`` or ``"ray"``.
         address: Address of an existing Ray cluster (``ray`` only; default: start a local one).
-        progress: Show a tqdm bar.
+        progress: Show a tqdm bar (its remaining time once each worker has finished an
+            episode), and say when the kernels compile before the first episode.
         desc: The bar's label.
         report: Where messages about corrupt lines, reuse and failures go.
         episode_timeout: Seconds an episode (and the import of a third-party module) may take;
@@ -270,9 +270,7 @@ def run_sweep(
             reused.append(record)
             result.reused += 1
 
-    bar = tqdm(
-        total=len(unique), desc=desc, unit="ep", disable=not progress, dynamic_ncols=True, leave=False
-    )  # fmt: skip
+    bar = EpisodeBar(len(unique), desc, enabled=progress, warm_up=max(workers, 1))
 
     def finish(spec: EpisodeSpec, outcome: Outcome) -> None:
         status, payload = outcome
@@ -281,7 +279,7 @@ def run_sweep(
             chosen[spec_key(spec)] = payload
         else:
             result.failures.append(Failure(spec, payload))
-        bar.update(1)
+        bar.episode_done()
 
     def settle_probe(name: str) -> list[EpisodeSpec]:
         """Reuse or queue the specs of a probed policy; fail them all if its import failed."""
@@ -298,7 +296,7 @@ def run_sweep(
         before = len(todo)
         for spec in mine:
             consider(spec, fingerprint)
-        bar.update(len(mine) - (len(todo) - before))
+        bar.skip(len(mine) - (len(todo) - before))
         return todo[before:]
 
     try:
@@ -308,7 +306,10 @@ def run_sweep(
         for spec in unique:
             if not is_third_party(spec.policy):
                 consider(spec, policy_fingerprint(spec.policy, spec.scenario, dict(spec.policy_options)))
-        bar.update(result.reused)
+        bar.skip(result.reused)
+        notice = compile_notice() if progress and (todo or probes) else None
+        if notice:
+            bar.above(report, notice)
         if backend == "ray":
             for name in list(probes):
                 settle_probe(name)
