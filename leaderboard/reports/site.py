@@ -29,7 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from leaderboard.evaluation.scenarios import ordered_scenarios, scenario_label
+from leaderboard.evaluation.safety import SAFETY_COLUMNS
+from leaderboard.evaluation.scenarios import ordered_scenarios, scenario_label, stress_columns
 from leaderboard.reports import tables
 from leaderboard.storage.files import atomic_write_text
 from leaderboard.storage.manifest import MANIFEST, read_manifest
@@ -161,11 +162,36 @@ def _columns(rows: Sequence[Mapping[str, Any]]) -> tuple[str, list[str]]:
     return method, shown
 
 
-def _header(column: str, keys: Sequence[str]) -> str:
+def _headers(study: str, group: str) -> dict[str, str]:
+    """The command line's header of each record field a table of ``study`` shows (its mean: ``<field>_mean``)."""
+    headers = {field: header for field, header in SAFETY_COLUMNS.items() if field != "min_separation"}
+    headers |= {"label": "Method", "method": "Method", "n_agents": "N", "flagged": "Flag"}
+    if study == "latency":  # the CSV's memory columns are bytes, the table's KiB: only the times share a name
+        headers |= {"p50_ms": "p50 ms", "p99_ms": "p99 ms", "p50_cpu_ms": "p50 CPU ms"}
+    if study == "run":
+        headers.update(tables.TABLE1_HEADERS)
+    elif study == "stress":
+        try:
+            headers.update((c.field, c.header) for c in stress_columns(group))
+        except ValueError:
+            pass  # a scenario not registered here keeps the field names
+    return headers
+
+
+def _header(column: str, keys: Sequence[str], headers: Mapping[str, str]) -> str:
     if column == "iqm" or column.endswith("_iqm"):
         interval = " [95% CI]" if f"{column}_ci_low" in keys else ""
-        return f"{column[: -len('iqm')].replace('_', ' ')}IQM{interval}".strip()
-    return column.removesuffix("_mean").replace("_", " ")
+        text = f"{column[: -len('iqm')].replace('_', ' ')}IQM{interval}".strip()
+        return text[0].upper() + text[1:]  # "Fresh IQM [95% CI]", as verify's table
+    field = column.removesuffix("_mean")
+    if field in headers:
+        return headers[field]
+    # The tables' Min. sep. is the smallest separation over the episodes; the page also shows their mean.
+    if column == "min_separation_min":
+        return SAFETY_COLUMNS["min_separation"]
+    if column == "min_separation_mean":
+        return f"{SAFETY_COLUMNS['min_separation']} (mean)"
+    return field.replace("_", " ")
 
 
 def _cell(row: Mapping[str, Any], column: str) -> str:
@@ -186,14 +212,16 @@ def _cell(row: Mapping[str, Any], column: str) -> str:
     return f'<td class="num" data-value="{_raw(value)}">{html.escape(text)}</td>'
 
 
-def _table(group: str, rows: Sequence[Mapping[str, Any]]) -> str:
+def _table(group: str, rows: Sequence[Mapping[str, Any]], headers: Mapping[str, str]) -> str:
     method, shown = _columns(rows)
     columns = [method, *shown]
     kinds = {
         c: "number" if all(_is_number(r.get(c)) for r in rows if r.get(c) is not None) else "text" for c in columns
     }
     keys = list(dict.fromkeys(k for r in rows for k in r))
-    head = "".join(f'<th data-sort="{kinds[c]}" scope="col">{html.escape(_header(c, keys))}</th>' for c in columns)
+    head = "".join(
+        f'<th data-sort="{kinds[c]}" scope="col">{html.escape(_header(c, keys, headers))}</th>' for c in columns
+    )
     body = []
     for r in rows:
         classes = [c for c, on in (("paper", r.get("Source") == "paper"), ("flagged", r.get("flagged") is True)) if on]
@@ -224,7 +252,9 @@ def _tables(study: str, rows: Sequence[Mapping[str, Any]]) -> str:
             names = ordered_scenarios(names)
         except ValueError:
             pass  # a folder from a scenario not registered here keeps its own order
-    return "".join(f"<h3>{html.escape(_group_title(study, g))}</h3>{_table(g, groups[g])}" for g in names)
+    return "".join(
+        f"<h3>{html.escape(_group_title(study, g))}</h3>{_table(g, groups[g], _headers(study, g))}" for g in names
+    )
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ The paper's tables are built here; the tables of the other studies live in
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from types import MappingProxyType
 from typing import Any
 
 from leaderboard.evaluation.safety import SAFETY_COLUMNS, safety_cells
@@ -51,6 +52,7 @@ from leaderboard.reports.table_files import load_paper_table
 from leaderboard.sandbox.factories import display_name
 
 __all__ = [
+    "TABLE1_HEADERS",
     "diagnostics_table",
     "group_records",
     "label",
@@ -61,6 +63,32 @@ __all__ = [
     "table1",
     "tensor_table",
 ]
+
+
+#: Table 1's headers of the record fields whose mean over seeds it shows (``<field>_mean`` in
+#: its CSV file), in table order; the web page names its columns by these too.
+TABLE1_HEADERS: Mapping[str, str] = MappingProxyType(
+    {
+        "initial": "Init.",
+        "final": "Final",
+        "improvement": "Δ ± σ",
+        "policy_entropy_final": "Policy Ent.",
+        "spatial_entropy": "Spatial Ent.",
+        "voronoi_variance": "Voronoi Var.",
+        "path_length": "Path Len.",
+    }
+)
+
+
+# The columns of leaderboard/data/paper_table1.csv that hold Table 1's means.
+_PAPER_TABLE1 = {
+    "initial": "init",
+    "final": "final",
+    "policy_entropy_final": "policy_entropy",
+    "spatial_entropy": "spatial_entropy",
+    "voronoi_variance": "voronoi_variance",
+    "path_length": "path_length",
+}
 
 
 def _is_paper_config(r: Mapping[str, Any]) -> bool:
@@ -96,18 +124,7 @@ def table1(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]
     for key in sorted(groups, key=lambda k: order[k[0]]):
         g = groups[key]
         scenario, method = key[0], key[1]
-        stats = {
-            m: mean_std(g, m)
-            for m in (
-                "initial",
-                "final",
-                "improvement",
-                "policy_entropy_final",
-                "spatial_entropy",
-                "voronoi_variance",
-                "path_length",
-            )
-        }
+        stats = {m: mean_std(g, m) for m in TABLE1_HEADERS}
         final_iqm = iqm_of(g)
         base = {
             "Scenario": scenario_label(scenario),
@@ -116,20 +133,9 @@ def table1(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]
             **{f: g[0].get(f) for f in extra},
             "Seeds": len(g),
         }
-        md.append(
-            {
-                **base,
-                "Init.": stats["initial"][0],
-                "Final": stats["final"][0],
-                IQM_COLUMN: iqm_md(final_iqm),
-                "Δ ± σ": pm_text(*stats["improvement"]),
-                "Policy Ent.": stats["policy_entropy_final"][0],
-                "Spatial Ent.": stats["spatial_entropy"][0],
-                "Voronoi Var.": stats["voronoi_variance"][0],
-                "Path Len.": stats["path_length"][0],
-                **safety_cells(g)[0],
-            }
-        )
+        cells: dict[str, Any] = {h: stats[m][0] for m, h in TABLE1_HEADERS.items()}
+        cells[TABLE1_HEADERS["improvement"]] = pm_text(*stats["improvement"])
+        md.append({**base, **_with_iqm(cells, iqm_md(final_iqm)), **safety_cells(g)[0]})
         csv.append(
             {
                 **base,
@@ -145,18 +151,9 @@ def table1(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]
             pbase = {**base, "Method": display_name(g[0]["policy"]), "Source": "paper", "Seeds": 5}
             if "starts" in extra:  # the paper's rows come from its own recorded starts
                 pbase["starts"] = PAPER
-            md.append(
-                {
-                    **pbase,
-                    "Init.": ref["init"],
-                    "Final": ref["final"],
-                    "Δ ± σ": pm_text(ref["delta_mean"], ref["delta_std"]),
-                    "Policy Ent.": ref["policy_entropy"],
-                    "Spatial Ent.": ref["spatial_entropy"],
-                    "Voronoi Var.": ref["voronoi_variance"],
-                    "Path Len.": ref["path_length"],
-                }
-            )
+            ref_cells = {TABLE1_HEADERS[m]: ref[key] for m, key in _PAPER_TABLE1.items()}
+            ref_cells[TABLE1_HEADERS["improvement"]] = pm_text(ref["delta_mean"], ref["delta_std"])
+            md.append({**pbase, **ref_cells})
             csv.append(
                 {
                     **pbase,
@@ -172,23 +169,20 @@ def table1(records: Sequence[Mapping[str, Any]]) -> tuple[Rows, Rows, list[str]]
                     **iqm_csv(None),
                 }
             )
-    columns = [
-        "Scenario",
-        "Method",
-        "Source",
-        *extra,
-        "Seeds",
-        "Init.",
-        "Final",
-        IQM_COLUMN,
-        "Δ ± σ",
-        "Policy Ent.",
-        "Spatial Ent.",
-        "Voronoi Var.",
-        "Path Len.",
-        *SAFETY_COLUMNS.values(),
-    ]
+    headers = list(_with_iqm({h: None for h in TABLE1_HEADERS.values()}, None))
+    columns = ["Scenario", "Method", "Source", *extra, "Seeds", *headers, *SAFETY_COLUMNS.values()]
     return md, csv, columns
+
+
+def _with_iqm(cells: Mapping[str, Any], iqm: Any) -> dict[str, Any]:
+    """Table 1's cells with the IQM cell after Final, where the table shows it."""
+    final = TABLE1_HEADERS["final"]
+    out: dict[str, Any] = {}
+    for header, value in cells.items():
+        out[header] = value
+        if header == final:
+            out[IQM_COLUMN] = iqm
+    return out
 
 
 def _paper_cell(ref: Mapping[str, Any], column: StressColumn) -> tuple[float, float | None] | None:

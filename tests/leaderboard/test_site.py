@@ -125,7 +125,19 @@ def test_numeric_cells_carry_the_raw_numbers_of_the_tables(
     assert " ± " in text and "[" in text  # mean ± std, IQM [low, high]
 
 
-@pytest.mark.parametrize("header", ["final", "Method"])
+def test_the_run_tables_headers_are_the_command_lines(
+    page: tuple[Page, list[str], list[str]], folders: dict[str, Path]
+) -> None:
+    tab, _, _ = page
+    shown = tab.eval_on_selector_all(
+        '#run table[data-scenario="tracking"] thead th', "hs => hs.map(h => h.textContent.trim())"
+    )
+    cli = [h.strip() for h in (folders["run"] / "table.md").read_text().splitlines()[0].strip("|").split("|")]
+    # The page names its scenario in the table's heading, and adds the mean of each episode's smallest separation.
+    assert [h for h in shown if h != "Min. sep. (mean)"] == [h for h in cli if h != "Scenario"]
+
+
+@pytest.mark.parametrize("header", ["Final", "Method"])
 def test_clicking_a_header_sorts_its_table(page: tuple[Page, list[str], list[str]], header: str) -> None:
     tab, _, _ = page
     table = '#run table[data-scenario="coverage"]'
