@@ -23,6 +23,7 @@ def test_benchmarl_task_without_benchmarl_names_the_extra(monkeypatch):
         importlib.import_module("mappo_training.benchmarl_task")
 
 
+@pytest.mark.slow  # TorchRL's Gymnasium bindings take seconds to import
 def test_torchrl_gym_env_makes_and_rolls_out_a_registered_id():
     from torchrl.envs import GymEnv
 
@@ -43,6 +44,7 @@ def test_unknown_config_fields_are_refused_in_pythons_words_too():
     assert "valid options: ['n_agents', 'arena_size'," in message and message.endswith("Did you mean 'n_agents'?")
 
 
+@pytest.mark.slow  # TorchRL's Gymnasium bindings take seconds to import
 def test_torchrl_gym_wrapper_over_make_vec_needs_same_step_autoreset():
     from torchrl.envs import GymWrapper
 
