@@ -20,8 +20,8 @@ __all__ = ["COMPILE_NOTICE", "EpisodeBar", "compile_notice"]
 
 #: Said before the first episode when the world's kernels are not in numba's cache.
 COMPILE_NOTICE = (
-    "compiling the world's and the policies' kernels (once: numba caches them beside their "
-    "modules, in __pycache__); the first episodes wait for it, up to a minute"
+    "compiling the world's and the policies' kernels (once: numba caches them for later runs); "
+    "the first episodes wait for it, up to a minute"
 )
 
 

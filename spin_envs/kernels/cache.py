@@ -1,8 +1,8 @@
 """Whether numba's on-disk cache already holds compiled kernels, so that a first run can say it compiles.
 
 Every kernel is compiled with ``cache=True``: numba writes it to the ``__pycache__`` folder
-beside its module (or under ``NUMBA_CACHE_DIR`` when that is set), and later processes load
-it instead of compiling. A cache entry is valid for the source it was compiled from; after an
+beside its module (to its per-user cache where that folder cannot be written, or under
+``NUMBA_CACHE_DIR`` when that is set), and later processes load it instead of compiling. A cache entry is valid for the source it was compiled from; after an
 edit or a numba upgrade the kernel compiles again.
 """
 
