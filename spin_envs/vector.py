@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from spin_envs.env import build_config, split_faults
 from spin_envs.registry import REGISTRY, resolve_id
 from spin_envs.scenarios.base import FloatArray
+from spin_envs.validation import known_reset_options
 from spin_envs.world import BatchedWorld
 from spin_envs.wrappers import stress_layers
 
@@ -46,6 +47,8 @@ class SwarmVectorEnv(VectorEnv):
         noise_sigma: Gaussian observation noise (per copy, its own seeded stream).
         dropout_rate: Coordinate dropout (per copy, its own seeded stream).
         autoreset_mode: ``"next_step"`` (default) or ``"same_step"`` (see the module doc).
+        threads: Threads of the world's compiled kernels (``None``: auto, see
+            :class:`~spin_envs.world.BatchedWorld`); any number gives the same results.
         **overrides: Config fields of the scenario and fault levels (``attrition_rate=`` …,
             fields of :class:`~spin_envs.config.FaultConfig`; each copy draws its own faults).
     """
@@ -58,6 +61,7 @@ class SwarmVectorEnv(VectorEnv):
         noise_sigma: float = 0.0,
         dropout_rate: float = 0.0,
         autoreset_mode: str | AutoresetMode = "next_step",
+        threads: int | None = None,
         **overrides: Any,
     ) -> None:
         entry = REGISTRY[resolve_id(env_id)]
@@ -69,7 +73,7 @@ class SwarmVectorEnv(VectorEnv):
             raise ValueError(f"autoreset_mode={autoreset_mode!r} is invalid: expected one of {list(_MODES)}")
         self.autoreset_mode = _MODES[mode]
         self.world = BatchedWorld(
-            scenario, self.config, num_envs, stress_layers(noise_sigma, dropout_rate), faults=faults
+            scenario, self.config, num_envs, stress_layers(noise_sigma, dropout_rate), threads, faults=faults
         )
         self.scenario = scenario
         self.num_envs = self.world.num_envs
@@ -122,7 +126,13 @@ class SwarmVectorEnv(VectorEnv):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed has {len(seeds)} entries: expected one per copy ({self.num_envs})")
-        per_copy = [{k: np.asarray(v)[e] for k, v in options.items()} for e in copies.tolist()]
+        stacked = {k: np.asarray(v) for k, v in known_reset_options(options).items()}
+        for key, value in stacked.items():
+            if value.ndim == 0 or value.shape[0] != self.num_envs:
+                raise ValueError(
+                    f"options[{key!r}] has shape {value.shape}: expected a leading axis of {self.num_envs} copies"
+                )
+        per_copy = [{k: v[e] for k, v in stacked.items()} for e in copies.tolist()]
         self.world.reset(copies, [seeds[e] for e in copies.tolist()], per_copy)
         self._autoreset[copies] = False
         infos = {"alive": self.world.alive, "_alive": self._every_copy} if self._attrition else {}
@@ -181,6 +191,6 @@ def make_vec(env_id: str, num_envs: int = 1, **kwargs: Any) -> SwarmVectorEnv:
     Args:
         env_id: A registered id or a short scenario name.
         num_envs: Number of copies ``E``.
-        **kwargs: ``noise_sigma``, ``dropout_rate``, ``autoreset_mode`` and config fields.
+        **kwargs: ``noise_sigma``, ``dropout_rate``, ``autoreset_mode``, ``threads`` and config fields.
     """
     return SwarmVectorEnv(env_id, num_envs=num_envs, **kwargs)

@@ -9,9 +9,10 @@ same seed plays, whatever the other copies do.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import functools
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Concatenate, ParamSpec, TypeVar
 
 import numpy as np
 from gymnasium.utils import seeding
@@ -52,6 +53,23 @@ class Stress:
         return key
 
 
+P = ParamSpec("P")
+R = TypeVar("R")
+
+
+def _on_threads(method: Callable[Concatenate[BatchedWorld, P], R]) -> Callable[Concatenate[BatchedWorld, P], R]:
+    """Run ``method`` with the kernels on the world's threads (:func:`spin_envs.kernels.using_threads`)."""
+
+    def run(self: BatchedWorld, /, *args: P.args, **kwargs: P.kwargs) -> R:
+        if self.threads == 1:
+            return method(self, *args, **kwargs)
+        with kernels.using_threads(self.threads):
+            return method(self, *args, **kwargs)
+
+    functools.update_wrapper(run, method)
+    return run
+
+
 class BatchedWorld:
     """``E`` independent copies of one scenario.
 
@@ -60,6 +78,11 @@ class BatchedWorld:
         config: Its config.
         num_envs: Number of copies ``E``.
         stress: Observation-stress layers, applied in order.
+        threads: Threads of the compiled kernels, each stepping a contiguous chunk of the
+            copies; results are the same bit for bit for any number. ``None`` (auto): every
+            thread numba may use (``NUMBA_NUM_THREADS``, by default the machine's cores) from
+            :data:`~spin_envs.kernels.parallel.AUTO_MIN_AGENT_COPIES` agent-copies ``E × N``
+            on, else one; never more than ``E``.
         faults: Fault levels (:class:`~spin_envs.config.FaultConfig`; ``None``: no fault).
 
     Attributes:
@@ -84,12 +107,14 @@ class BatchedWorld:
         config: WorldConfig,
         num_envs: int = 1,
         stress: Sequence[Stress] = (),
+        threads: int | None = None,
         faults: FaultConfig | None = None,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs={num_envs!r} is invalid: expected an integer >= 1")
         self.scenario, self.config, self.num_envs = scenario, config, int(num_envs)
         e, n = self.num_envs, config.n_agents
+        self.threads = kernels.resolve_threads(threads, e, n)
         self.n_targets = scenario.n_targets(config)
         self.obs_dim = core.obs_dim(self.n_targets, config.k_max)
         self.layout = core.observation_layout(self.n_targets, config.k_max)
@@ -126,6 +151,7 @@ class BatchedWorld:
             self.rngs[copy] = got
         return got
 
+    @_on_threads
     def reset(
         self,
         copies: Sequence[int] | NDArray[np.integer] | None = None,
@@ -203,6 +229,7 @@ class BatchedWorld:
         self.targets[copy] = self._targets_at(np.array([copy]))[0]
 
     # ------------------------------------------------------------------- step
+    @_on_threads
     def step(
         self, actions: NDArray[Any], reset: NDArray[np.bool_] | None = None, batched: bool = True
     ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_]]:
@@ -318,6 +345,7 @@ class BatchedWorld:
         fraction: FloatArray = np.logical_not(self.alive).mean(axis=1)
         return fraction
 
+    @_on_threads
     def task_metric(self) -> FloatArray:
         """``(E,)`` primary task metric of each copy's true state, over its surviving agents (NaN if none is left)."""
         if self.fault_state is not None and self.fault_state.attrition:

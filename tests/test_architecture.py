@@ -254,9 +254,7 @@ def test_the_leaderboard_is_a_few_rooms_of_a_few_modules() -> None:
     packages = sorted(p for p in top.iterdir() if (p / "__init__.py").is_file())
     assert len(packages) >= MIN_SUB_PACKAGES, [p.name for p in packages]
     for package in packages:
-        # The CLI holds one module per subcommand and their base (test_one_table_of_subcommands).
-        if package.name != "cli":
-            assert len(_counted(package)) <= MAX_PER_PACKAGE, (package.name, _counted(package))
+        assert len(_counted(package)) <= MAX_PER_PACKAGE, (package.name, _counted(package))
         assert not [p for p in package.iterdir() if (p / "__init__.py").is_file()], f"{package.name} nests packages"
         doc = ast.get_docstring(modules()[f"leaderboard.{package.name}"].tree) or ""
         assert "May import" in doc, f"leaderboard/{package.name}/__init__.py does not say what it may import"
@@ -294,7 +292,11 @@ def test_one_table_of_subcommands() -> None:
     for command in COMMANDS.values():
         assert isinstance(command, SubCommand)
         per_module.setdefault(type(command).__module__, []).append(command.name)
+    # One module per subcommand, but for the paper's sweeps, which share one study.
+    paper = per_module.pop("leaderboard.cli.paper")
+    assert sorted(paper) == ["diagnostics", "robustness", "run", "stress"], paper
     assert all(len(names) == 1 for names in per_module.values()), per_module
+    per_module["leaderboard.cli.paper"] = paper
     modules_here = {f"leaderboard.cli.{p.removesuffix('.py')}" for p in _counted(ROOT / "leaderboard" / "cli")}
     assert set(per_module) == modules_here - {"leaderboard.cli.base"}
 
@@ -306,7 +308,9 @@ def test_library_code_sets_no_torch_threads(package: str) -> None:
         for m in modules().values()
         if m.name.split(".")[0] == package
         for node in ast.walk(m.tree)
-        if isinstance(node, ast.Attribute) and node.attr == "set_num_threads"
+        if isinstance(node, ast.Attribute)
+        and node.attr == "set_num_threads"
+        and not (isinstance(node.value, ast.Name) and node.value.id == "numba")
     ]
     # The leaderboard's own worker processes choose their threads (leaderboard.execution.workers).
     assert set(calls) <= {c for c in calls if c.startswith("leaderboard.execution.workers:")}, calls
@@ -321,3 +325,17 @@ def test_mappo_training_sets_torch_threads_only_in_its_command_and_workers() -> 
         if isinstance(node, ast.Attribute) and node.attr == "set_num_threads"
     }
     assert calls <= {"mappo_training.cli", "mappo_training.distributed"}, calls
+
+
+def test_numba_threads_are_set_only_around_a_worlds_own_calls() -> None:
+    calls = {
+        m.name
+        for m in modules().values()
+        for node in ast.walk(m.tree)
+        if isinstance(node, ast.Attribute)
+        and node.attr == "set_num_threads"
+        and isinstance(node.value, ast.Name)
+        and node.value.id == "numba"
+    }
+    # spin_envs.kernels.parallel.using_threads sets them and restores what was before.
+    assert calls == {"spin_envs.kernels.parallel"}, calls

@@ -14,9 +14,14 @@ Modules: :mod:`~spin_envs.kernels.grid` (the cell grid and the compile settings)
 :mod:`~spin_envs.kernels.motion` (velocity update, wall bounce, the vectorized exclusion),
 :mod:`~spin_envs.kernels.sequential` (the prototype's pair-by-pair exclusion),
 :mod:`~spin_envs.kernels.observe` (peer search and observations),
-:mod:`~spin_envs.kernels.points` (nearest targets, the action check, lattice owners) and
-:mod:`~spin_envs.kernels.stress` (observation noise and dropout) and
-:mod:`~spin_envs.kernels.faults` (fault draws, stalled actuators, lost links, failed rows).
+:mod:`~spin_envs.kernels.points` (nearest targets, the action check, lattice owners),
+:mod:`~spin_envs.kernels.stress` (observation noise and dropout),
+:mod:`~spin_envs.kernels.faults` (fault draws, stalled actuators, lost links, failed rows; on one thread) and
+:mod:`~spin_envs.kernels.parallel` (the others on several threads, chunks of copies).
+
+The names exported here are the ones the rest of the package calls: each runs on the threads
+its caller asked for with :func:`~spin_envs.kernels.parallel.using_threads` (one by default),
+with results bit-identical for any thread count.
 """
 
 from spin_envs.kernels.faults import (
@@ -29,11 +34,22 @@ from spin_envs.kernels.faults import (
     zero_failed,
 )
 from spin_envs.kernels.grid import DENSE_MAX
-from spin_envs.kernels.motion import exclusion_vectorized, integrate
-from spin_envs.kernels.observe import nearest_peers, observe
-from spin_envs.kernels.points import action_status, nearest_points, nearest_two
-from spin_envs.kernels.sequential import PUSH_TOLERANCE, exclusion_sequential
-from spin_envs.kernels.stress import stress_observations
+from spin_envs.kernels.parallel import (
+    available_threads,
+    current_threads,
+    exclusion_sequential,
+    exclusion_vectorized,
+    integrate,
+    nearest_peers,
+    nearest_points,
+    nearest_two,
+    resolve_threads,
+    stress_observations,
+    using_threads,
+)
+from spin_envs.kernels.parallel import observe_all as observe
+from spin_envs.kernels.points import action_status
+from spin_envs.kernels.sequential import PUSH_TOLERANCE
 
 __all__ = [
     "DENSE_MAX",
@@ -42,6 +58,8 @@ __all__ = [
     "action_status",
     "draw_onsets",
     "draw_shifts",
+    "available_threads",
+    "current_threads",
     "exclusion_sequential",
     "exclusion_vectorized",
     "hold_faulty",
@@ -51,7 +69,9 @@ __all__ = [
     "nearest_points",
     "nearest_two",
     "observe",
+    "resolve_threads",
     "stress_observations",
     "survivor_mean",
     "zero_failed",
+    "using_threads",
 ]
