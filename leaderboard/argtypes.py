@@ -44,6 +44,23 @@ def positive_float(text: str) -> float:
     return value
 
 
+_UNITS = {"": 1, "B": 1, "K": 1 << 10, "KIB": 1 << 10, "M": 1 << 20, "MIB": 1 << 20, "G": 1 << 30, "GIB": 1 << 30}
+
+
+def memory_size(text: str) -> int:
+    """A size in bytes of at least 1 MiB: ``4GiB``, ``4G``, ``512MiB``, ``512M`` or a number of bytes."""
+    stripped = text.strip().replace(" ", "")
+    number = stripped.rstrip("KkMmGgIiBb")
+    unit = _UNITS.get(stripped[len(number) :].upper())
+    try:
+        value = float(number) * unit if unit is not None else math.nan
+    except ValueError:
+        value = math.nan
+    if not (1 << 20) <= value < 1 << 50:
+        raise ValueError(f"expected a size of at least 1 MiB such as 4GiB or 512MiB, got {text!r}")
+    return int(value)
+
+
 def nonneg_float(text: str) -> float:
     """A number >= 0."""
     value = float(text)

@@ -17,10 +17,11 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any, ClassVar
 
-from leaderboard.argtypes import arg_type, nonneg_float, positive_float, positive_int
+from leaderboard.argtypes import arg_type, memory_size, nonneg_float, positive_float, positive_int
 from leaderboard.evaluation.arena import arena_flags
 from leaderboard.evaluation.starts import load_starts
 from leaderboard.execution.parallel import DEFAULT_EPISODE_TIMEOUT
+from leaderboard.sandbox.confine import DEFAULT_POLICY_CPU_S, DEFAULT_POLICY_MEMORY, PolicyLimits
 from leaderboard.sandbox.factories import validate_policy_name
 from leaderboard.studies.base import (
     EXIT_CODES,
@@ -271,6 +272,22 @@ def add_run_flags(p: argparse.ArgumentParser, study: str, *, episodes: bool = Tr
             help="stop an episode (or the import of a --policy module) that takes longer and fail that cell "
             f"(default: {DEFAULT_EPISODE_TIMEOUT:g})",
         )
+        g.add_argument(
+            "--policy-memory",
+            type=arg_type(memory_size),
+            default=DEFAULT_POLICY_MEMORY,
+            metavar="SIZE",
+            help="address space each --policy module's process may add to what it starts with; a policy that "
+            "needs more fails its cells, naming this limit (default: 4GiB)",
+        )
+        g.add_argument(
+            "--policy-cpu",
+            type=arg_type(positive_float),
+            default=DEFAULT_POLICY_CPU_S,
+            metavar="SECONDS",
+            help="CPU seconds each --policy module's process may use; it is replaced once it has used half "
+            f"(default: {DEFAULT_POLICY_CPU_S:g})",
+        )
     g.add_argument(
         "--out",
         type=Path,
@@ -320,6 +337,10 @@ def run_options(args: argparse.Namespace) -> RunOptions:
         backend=getattr(args, "backend", "process"),
         address=getattr(args, "address", None),
         episode_timeout=getattr(args, "episode_timeout", DEFAULT_EPISODE_TIMEOUT),
+        policy_limits=PolicyLimits(
+            memory_bytes=getattr(args, "policy_memory", DEFAULT_POLICY_MEMORY),
+            cpu_seconds=getattr(args, "policy_cpu", DEFAULT_POLICY_CPU_S),
+        ),
         progress=not args.no_progress,
         figures=not args.no_figures,
     )

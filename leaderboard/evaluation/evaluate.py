@@ -64,6 +64,7 @@ from leaderboard.evaluation.episode_spec import EpisodeSpec
 from leaderboard.evaluation.records import RECORD_METRICS, record_problem  # re-exported: the evaluator's contract
 from leaderboard.evaluation.scenarios import resolve
 from leaderboard.evaluation.starts import RecordedStart
+from leaderboard.sandbox.confine import PolicyLimits
 from leaderboard.sandbox.factories import PolicyError, build_policy, check_actions, is_third_party, policy_fingerprint
 from leaderboard.sandbox.host import Deadline, RemotePolicy, host_for
 from leaderboard.sandbox.view import EnvDescription
@@ -290,7 +291,7 @@ def _episode(
     return record
 
 
-def run_episode(spec: EpisodeSpec, timeout: float | None = None) -> dict[str, Any]:
+def run_episode(spec: EpisodeSpec, timeout: float | None = None, limits: PolicyLimits | None = None) -> dict[str, Any]:
     """One episode as a pure function of its spec (the unit of work of every sweep).
 
     A built-in policy is built here from the env's observation-only view; a third-party one
@@ -300,12 +301,13 @@ def run_episode(spec: EpisodeSpec, timeout: float | None = None) -> dict[str, An
     Args:
         spec: The episode.
         timeout: Seconds the third-party policy's part of the episode (import included) may take.
+        limits: The limits of a third-party policy's process (default: :class:`PolicyLimits`).
 
     Raises:
         PolicyError: if the policy cannot be built, misbehaves, or runs out of time.
     """
     deadline = Deadline.after(timeout)
-    host = host_for(spec.policy, deadline) if is_third_party(spec.policy) else None
+    host = host_for(spec.policy, deadline, limits) if is_third_party(spec.policy) else None
     env = spec.make_env()
     try:
         if host is not None:

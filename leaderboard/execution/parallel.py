@@ -33,8 +33,10 @@ from tqdm import tqdm
 from leaderboard.evaluation.evaluate import EpisodeSpec, provenance, run_episode
 from leaderboard.evaluation.records import record_problem
 from leaderboard.execution.workers import WorkerPool
+from leaderboard.sandbox.confine import PolicyLimits
 from leaderboard.sandbox.factories import PolicyError, is_third_party, policy_fingerprint
 from leaderboard.sandbox.host import Deadline, PolicyHost
+from leaderboard.sandbox.landlock import FULL_ABI
 from leaderboard.storage.store import EpisodeKey, ResultStore, differing_fields, episode_key
 
 __all__ = ["DEFAULT_EPISODE_TIMEOUT", "Backend", "Failure", "SweepResult", "run_sweep", "spec_key"]
@@ -82,10 +84,10 @@ def spec_key(spec: EpisodeSpec) -> EpisodeKey:
     return episode_key(spec.key_fields())
 
 
-def _safe_run(spec: EpisodeSpec, timeout: float | None = None) -> Outcome:
+def _safe_run(spec: EpisodeSpec, timeout: float | None = None, limits: PolicyLimits | None = None) -> Outcome:
     """Run one episode; report an exception as a message so that one bad cell spares the rest."""
     try:
-        record = run_episode(spec, timeout)
+        record = run_episode(spec, timeout, limits)
     except Exception as err:  # any failure of a policy must not stop the sweep
         text = str(err)
         return "error", text if isinstance(err, PolicyError) else f"{type(err).__name__}: {text}"
@@ -94,7 +96,7 @@ def _safe_run(spec: EpisodeSpec, timeout: float | None = None) -> Outcome:
 
 
 def _run_ray(
-    specs: Sequence[EpisodeSpec], workers: int, address: str | None, timeout: float | None
+    specs: Sequence[EpisodeSpec], workers: int, address: str | None, timeout: float | None, limits: PolicyLimits
 ) -> Iterator[tuple[EpisodeSpec, Outcome]]:
     if not specs:  # nothing left to run: do not start (or join) a cluster
         return
@@ -111,7 +113,7 @@ def _run_ray(
         started = True
     try:
         task: Any = ray.remote(num_cpus=1)(_safe_run)
-        pending = {task.remote(spec, timeout): spec for spec in specs}
+        pending = {task.remote(spec, timeout, limits): spec for spec in specs}
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)
             for ref in done:
@@ -228,6 +230,7 @@ def run_sweep(
     report: Callable[[str], None] = lambda text: print(text, file=sys.stderr),
     episode_timeout: float | None = DEFAULT_EPISODE_TIMEOUT,
     need_traces: bool = False,
+    policy_limits: PolicyLimits | None = None,
 ) -> SweepResult:
     """Run every spec that has no reusable record in ``store`` yet, appending records as they finish.
 
@@ -243,6 +246,7 @@ def run_sweep(
         episode_timeout: Seconds an episode (and the import of a third-party module) may take;
             ``None``: no limit.
         need_traces: Reuse only records whose traces are complete (the diagnostics need them).
+        policy_limits: The limits of every third-party policy's process (default: 4 GiB of memory).
 
     Returns:
         The records of ``specs`` (old and new) and the failures.
@@ -251,6 +255,7 @@ def run_sweep(
         raise ValueError(f"backend={backend!r} is invalid: expected 'process' or 'ray'")
     if episode_timeout is not None and not episode_timeout > 0:
         raise ValueError(f"episode_timeout={episode_timeout!r} is invalid: expected a number of seconds > 0 or None")
+    limits = policy_limits or PolicyLimits()
     unique = list(dict.fromkeys(specs))
     reuse = _Reuse(store, need_traces, report)
     result = SweepResult(corrupt_lines=reuse.corrupt_lines)
@@ -258,6 +263,7 @@ def run_sweep(
     reused: list[dict[str, Any]] = []
     third_party = list(dict.fromkeys(s.policy for s in unique if is_third_party(s.policy)))
     probes: dict[str, PolicyHost] = {}
+    warned: list[str] = []
     probe_deadline = Deadline.after(episode_timeout)
     todo: list[EpisodeSpec] = []
 
@@ -289,6 +295,12 @@ def run_sweep(
         mine = [s for s in unique if s.policy == name]
         try:
             fingerprint = host.handshake(probe_deadline)
+            if host.missing and not warned:
+                warned.append(name)
+                report(
+                    f"warning: third-party policies run under Landlock ABI {host.landlock_abi} (full isolation needs "
+                    f"ABI {FULL_ABI}); not enforced here: {'; '.join(host.missing)}"
+                )
         except PolicyError as err:
             for spec in mine:
                 finish(spec, ("error", str(err)))
@@ -304,7 +316,7 @@ def run_sweep(
     try:
         # Each module is imported first in a process of its own: a module that hangs, exits or
         # fails there fails its own cells only, and its fingerprint decides what can be reused.
-        probes.update((name, PolicyHost(name)) for name in third_party)
+        probes.update((name, PolicyHost(name, limits)) for name in third_party)
         for spec in unique:
             if not is_third_party(spec.policy):
                 consider(spec, policy_fingerprint(spec.policy, spec.scenario, dict(spec.policy_options)))
@@ -312,23 +324,23 @@ def run_sweep(
         if backend == "ray":
             for name in list(probes):
                 settle_probe(name)
-            for spec, outcome in _run_ray(todo, workers, address, episode_timeout):
+            for spec, outcome in _run_ray(todo, workers, address, episode_timeout, limits):
                 finish(spec, outcome)
         else:
             if todo or probes:
                 _warm_up(unique)
             with WorkerPool(max(workers, 1), _safe_run, episode_timeout) as pool:
                 for spec in todo:
-                    pool.submit(spec, spec, episode_timeout)
+                    pool.submit(spec, spec, episode_timeout, limits)
                 while probes or pool.pending:
                     waits = [x for h in probes.values() for x in (h.conn, h.process.sentinel)] + pool.waitables()
-                    limits = [pool.next_timeout(), probe_deadline.remaining() if probes else None]
-                    finite = [t for t in limits if t is not None and math.isfinite(t)]
+                    waits_s = [pool.next_timeout(), probe_deadline.remaining() if probes else None]
+                    finite = [t for t in waits_s if t is not None and math.isfinite(t)]
                     ready = set(wait(waits, timeout=max(min(finite), 0.0) + 0.01 if finite else None))
                     for name, host in list(probes.items()):
                         if host.conn in ready or host.process.sentinel in ready or probe_deadline.remaining() <= 0:
                             for spec in settle_probe(name):
-                                pool.submit(spec, spec, episode_timeout)
+                                pool.submit(spec, spec, episode_timeout, limits)
                     for key, done in pool.collect(ready):
                         finish(cast(EpisodeSpec, key), cast(Outcome, done))
     finally:

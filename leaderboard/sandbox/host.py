@@ -26,8 +26,10 @@ import math
 import multiprocessing
 import multiprocessing.util  # noqa: F401  (its exit hook must be registered before ours)
 import os
+import shutil
 import signal
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Mapping
@@ -38,6 +40,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from leaderboard.sandbox.confine import PolicyLimits, confine, cpu_seconds_used, kill_tree
 from leaderboard.sandbox.factories import PolicyError, check_actions, check_protocol, load_factory, module_fingerprint
 from leaderboard.sandbox.view import EnvDescription, PolicyEnvView
 
@@ -151,8 +154,10 @@ def _describe(err: BaseException) -> str:
     return f"{type(err).__name__}: {text}" if text else type(err).__name__
 
 
-def _host_main(conn: Connection, name: str, parent_pid: int, path: list[str]) -> None:
-    """The policy's process: import, then answer build / reset / act until told to stop."""
+def _host_main(
+    conn: Connection, name: str, parent_pid: int, path: list[str], limits: PolicyLimits, scratch: str
+) -> None:
+    """The policy's process: confine, import, then answer build / reset / act until told to stop."""
     die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the evaluator's to handle
     sys.path[:] = path
@@ -164,17 +169,28 @@ def _host_main(conn: Connection, name: str, parent_pid: int, path: list[str]) ->
         except (OSError, ValueError):  # the evaluator is gone
             os._exit(0)
 
+    try:
+        status = confine(limits, scratch, {conn.fileno()})
+    except (OSError, ValueError) as err:
+        send(pack({"error": f"cannot start the sandbox of policy {name!r}: {_describe(err)}"}))
+        os._exit(0)
+    # The streams may have wrapped a descriptor that confine() closed (a caller's capture file).
+    sys.stdout, sys.stderr = (open(fd, "w", buffering=1, errors="backslashreplace", closefd=False) for fd in (1, 2))
     before = set(sys.modules)
     try:
         factory = load_factory(name)
         fingerprint = module_fingerprint(name.partition(":")[0], set(sys.modules) - before)
     except PolicyError as err:
-        send(pack({"error": str(err)}))
+        memory = isinstance(err.__cause__, MemoryError)
+        send(pack({"error": f"policy {name!r} {limits.memory_message()} at import" if memory else str(err)}))
+        os._exit(0)
+    except MemoryError:
+        send(pack({"error": f"policy {name!r} {limits.memory_message()} at import"}))
         os._exit(0)
     except BaseException as err:  # SystemExit, KeyboardInterrupt at import
         send(pack({"error": f"cannot import the module of policy {name!r}: {_describe(err)}"}))
         os._exit(0)
-    send(pack({"fingerprint": fingerprint}))
+    send(pack({"fingerprint": fingerprint, "landlock_abi": status.abi, "missing": list(status.missing)}))
     policy: Any = None
     agents: tuple[str, ...] = ()
     while True:
@@ -209,7 +225,10 @@ def _host_main(conn: Connection, name: str, parent_pid: int, path: list[str]) ->
                         raise PolicyError(f"policy {name!r}: behaviour_distribution() is not numeric ({err})") from None
                 send(pack({"ok": True}, arrays))
         except PolicyError as err:
-            send(pack({"error": str(err)}))
+            memory = isinstance(err.__cause__, MemoryError) or "MemoryError" in str(err)
+            send(pack({"error": f"policy {name!r} {limits.memory_message()} in {op}()" if memory else str(err)}))
+        except MemoryError:
+            send(pack({"error": f"policy {name!r} {limits.memory_message()} in {op}()"}))
         except BaseException as err:  # anything the policy raises, SystemExit included
             send(pack({"error": f"policy {name!r} raised {_describe(err)} in {op}()"}))
 
@@ -219,16 +238,25 @@ class PolicyHost:
 
     Args:
         name: ``module:factory``.
+        limits: The limits of its process (:mod:`leaderboard.sandbox.confine`).
     """
 
-    def __init__(self, name: str) -> None:
-        self.name = name
+    def __init__(self, name: str, limits: PolicyLimits | None = None) -> None:
+        self.name, self.limits = name, limits or PolicyLimits()
         self.fingerprint: str | None = None
+        #: The Landlock ABI the process runs under (0: none) and what that leaves unenforced.
+        self.landlock_abi: int | None = None
+        self.missing: list[str] = []
+        self.scratch = tempfile.mkdtemp(prefix="spin-policy-")
+        self._killed = False
         ctx = mp_context()
         self.conn, child = ctx.Pipe()
         # Not a daemon: a policy may start processes of its own. It ends with its parent anyway.
         self.process = ctx.Process(
-            target=_host_main, args=(child, name, os.getpid(), list(sys.path)), name=f"policy {name}", daemon=False
+            target=_host_main,
+            args=(child, name, os.getpid(), list(sys.path), self.limits, self.scratch),
+            name=f"policy {name}",
+            daemon=False,
         )
         self.process.start()
         child.close()
@@ -252,6 +280,8 @@ class PolicyHost:
             code = self.process.exitcode
             how = f"killed by signal {-code}" if code is not None and code < 0 else f"exit code {code}"
             self.kill()
+            if code is not None and -code in (signal.SIGXCPU, signal.SIGKILL) and self.cpu_exhausted:
+                raise PolicyError(f"policy {self.name!r} {self.limits.cpu_message()} (stopped during {what})") from None
             raise PolicyError(f"the process of policy {self.name!r} ended during {what} ({how})") from None
         try:
             header, arrays = unpack(data)
@@ -271,7 +301,20 @@ class PolicyHost:
         if self.fingerprint is None:
             header, _ = self._receive(deadline, "the import of its module")
             self.fingerprint = str(header.get("fingerprint"))
+            self.landlock_abi = int(header.get("landlock_abi", 0))
+            self.missing = [str(m) for m in header.get("missing", [])]
         return self.fingerprint
+
+    @property
+    def cpu_used(self) -> float:
+        """CPU seconds the process has used so far (kept after it ends)."""
+        if self.process.pid is not None and self.process.exitcode is None:
+            self._cpu_used = cpu_seconds_used(self.process.pid)
+        return getattr(self, "_cpu_used", 0.0)
+
+    @property
+    def cpu_exhausted(self) -> bool:
+        return self.cpu_used >= self.limits.cpu_seconds - 1.0
 
     def request(self, op: str, payload: Any, deadline: Deadline) -> dict[str, NDArray[np.float64]]:
         """Send one request and wait for its reply's arrays."""
@@ -282,36 +325,42 @@ class PolicyHost:
         return self._receive(deadline, f"{op}()")[1]
 
     def kill(self) -> None:
-        """Stop the process at once."""
-        if self.process.is_alive():
-            self.process.kill()
+        """Stop the process and every process it started, at once; delete its scratch folder."""
+        self.cpu_used  # noqa: B018  (read while the process can still be read)
+        if self.process.pid is not None and not self._killed:
+            # exitcode is None: not reaped yet, so the pid is still the host's own.
+            kill_tree(self.process.pid, alive=self.process.exitcode is None)
+            self._killed = True
         self.process.join(5)
         self.conn.close()
-        if _HOSTS.get(self.name) is self:
-            del _HOSTS[self.name]
+        shutil.rmtree(self.scratch, ignore_errors=True)
+        if _HOSTS.get((self.name, self.limits)) is self:
+            del _HOSTS[(self.name, self.limits)]
 
     def close(self) -> None:
-        """Ask the process to stop; kill it if it does not within a second."""
-        if not self.conn.closed:
-            try:
-                self.conn.send(("close", None))
-            except (OSError, ValueError):
-                pass
-        self.process.join(1)
+        """Stop the process and everything it started (a policy is given no chance to linger)."""
         self.kill()
 
 
-#: One host per policy and process, reused across episodes (the module is imported once).
-_HOSTS: dict[str, PolicyHost] = {}
+#: One host per policy, its limits and process, reused across episodes (the module is imported once).
+_HOSTS: dict[tuple[str, PolicyLimits], PolicyHost] = {}
 
 
-def host_for(name: str, deadline: Deadline) -> PolicyHost:
-    """The (cached) live host of ``name``, started and imported if needed."""
-    host = _HOSTS.get(name)
+def host_for(name: str, deadline: Deadline, limits: PolicyLimits | None = None) -> PolicyHost:
+    """The (cached) live host of ``name``, started and imported if needed.
+
+    A host that has used half its CPU limit is replaced first, so that every episode has at
+    least half of it.
+    """
+    limits = limits or PolicyLimits()
+    host = _HOSTS.get((name, limits))
+    if host is not None and host.alive and host.cpu_used > limits.cpu_seconds / 2:
+        host.close()
+        host = None
     if host is None or not host.alive:
         # Whatever envs earlier episodes left for the cycle collector go now, before the fork copies them.
         gc.collect()
-        host = _HOSTS[name] = PolicyHost(name)
+        host = _HOSTS[(name, limits)] = PolicyHost(name, limits)
     host.handshake(deadline)
     return host
 

@@ -9,11 +9,12 @@ the study's exit status (:data:`EXIT_CODES`).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Protocol
 
 from leaderboard.execution.parallel import DEFAULT_EPISODE_TIMEOUT
+from leaderboard.sandbox.confine import PolicyLimits
 
 __all__ = [
     "EXIT_CODES",
@@ -54,6 +55,7 @@ class RunOptions:
         backend: ``"process"`` (local processes) or ``"ray"``.
         address: The Ray cluster to join (``None``: start a local one).
         episode_timeout: Seconds an episode may take before its cell fails.
+        policy_limits: Memory, CPU and process limits of each third-party policy's process.
         progress: Show a progress bar.
         figures: Write the PNG figures (else the tables only).
     """
@@ -62,6 +64,7 @@ class RunOptions:
     backend: Literal["process", "ray"] = "process"
     address: str | None = None
     episode_timeout: float | None = DEFAULT_EPISODE_TIMEOUT
+    policy_limits: PolicyLimits = field(default_factory=PolicyLimits)
     progress: bool = True
     figures: bool = True
 

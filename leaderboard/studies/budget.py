@@ -383,6 +383,7 @@ def run_budget(cfg: BudgetConfig, out: Path, argv: Sequence[str], options: RunOp
         progress=options.progress,
         desc="budget",
         episode_timeout=options.episode_timeout,
+        policy_limits=options.policy_limits,
     )
     errors = ResultStore(out / "errors.jsonl")
     when = time.strftime("%Y-%m-%dT%H:%M:%S%z")
@@ -397,7 +398,7 @@ def run_budget(cfg: BudgetConfig, out: Path, argv: Sequence[str], options: RunOp
     written = ["table.md", "table.csv"]
     if options.figures:
         written.append(budget_figure(result.records, out / "budget.png").name)
-    write_manifest(out, "budget", argv, wall_s=round(time.perf_counter() - start, 1))
+    write_manifest(out, "budget", argv, limits=options.policy_limits, wall_s=round(time.perf_counter() - start, 1))
     print(text)
     print(
         f"\n{len(result.records)} episodes ({result.reused} from an earlier run, {len(result.failures)} failed) in "

@@ -205,6 +205,7 @@ def _sweep(study: PaperStudy, cfg: SweepConfig, out: Path, options: RunOptions) 
         desc=study.name,
         episode_timeout=options.episode_timeout,
         need_traces=study.traces,
+        policy_limits=options.policy_limits,
     )
     # Appended, never replaced: the file keeps the failures of every run, each with its time.
     errors = ResultStore(out / "errors.jsonl")
@@ -245,7 +246,7 @@ def _finish(
     pngs = study.figures(records, out) if options.figures else []
     if study.comparisons:
         pngs += stats_report.write_comparisons(records, out, figures=options.figures)
-    write_manifest(out, study.name, argv)
+    write_manifest(out, study.name, argv, limits=options.policy_limits)
     print(text + failures_md, end="")
     if study.note:
         print(study.note)

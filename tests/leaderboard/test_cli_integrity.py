@@ -8,8 +8,10 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
+from typing import IO
 
 import pytest
 
@@ -27,7 +29,7 @@ REPO = Path(__file__).resolve().parents[2]
 QUICK = ["--scenarios", "tracking", "--seeds", "1", "--steps", "3", "--no-progress", "--no-figures", "--workers", "1"]
 BROKEN = "def make(env):\n    raise RuntimeError('broken on purpose')\n"
 SLEEPY = """
-import time, pathlib
+import sys, time
 
 class Sleepy:
     def __init__(self, agents):
@@ -35,7 +37,8 @@ class Sleepy:
     def reset(self, seed=None):
         pass
     def act(self, observations):
-        pathlib.Path("acting").touch()
+        sys.stderr.write("acting\\n")  # the sandbox lets it write nothing but its scratch folder
+        sys.stderr.flush()
         time.sleep(3600)
 
 def make(env):
@@ -174,15 +177,21 @@ def test_workers_and_policy_processes_end_when_the_main_process_is_killed(tmp_pa
         + ["--out", "out", *QUICK[:-1], "2"],
         cwd=tmp_path,
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
         env={**os.environ, "OMP_NUM_THREADS": "1"},
         start_new_session=True,
     )
+    acting = threading.Event()
+
+    def watch(stream: IO[bytes]) -> None:
+        for line in stream:
+            if line.strip() == b"acting":
+                acting.set()
+
+    assert main_process.stderr is not None
+    threading.Thread(target=watch, args=(main_process.stderr,), daemon=True).start()
     try:
-        deadline = time.monotonic() + 240
-        while not (tmp_path / "acting").exists() and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert (tmp_path / "acting").exists(), "the policy never started acting"
+        assert acting.wait(240), "the policy never started acting"
         spawned = _descendants(main_process.pid)
         assert len(spawned) >= 2  # a worker, and the policy's own process under it
         os.kill(main_process.pid, signal.SIGKILL)

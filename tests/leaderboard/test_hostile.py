@@ -97,15 +97,17 @@ def test_a_factory_that_reads_the_true_state_fails_with_a_clear_error(tmp_path: 
     assert "observation-only view" in errors[f"{peek}:make_later"] and "env.targets" in errors[f"{peek}:make_later"]
 
 
-def test_the_policy_process_never_holds_the_env(tmp_path: Path, modules: Path) -> None:
+def test_the_policy_process_never_holds_the_env(
+    tmp_path: Path, modules: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
     # A cleverer peek: search the interpreter's heap for an env whose first agent stands where the
-    # observation says. The evaluator keeps the env in its own process, so none is found.
-    found = tmp_path / "found.txt"
+    # observation says. The evaluator keeps the env in its own process, so none is found. (The
+    # policy may write no file outside its scratch folder: it reports on stderr.)
     spy = write_module(
         modules,
         "heap_spy",
-        f"""
-        import gc
+        """
+        import gc, sys
         from spin_envs import SwarmEnv
 
         def make(env):
@@ -121,15 +123,14 @@ def test_the_policy_process_never_holds_the_env(tmp_path: Path, modules: Path) -
                             live += bool(abs(obj.positions[0] - own).max() < 1e-4)
                         except Exception:
                             pass
-                with open({str(found)!r}, "a") as fh:
-                    fh.write(f"{{live}} {{sorted(observations)[:1]}}\\n")
+                print(f"heap spy: {live} {sorted(observations)[:1]}", file=sys.stderr, flush=True)
                 return super().act(observations)
         """,
     )
     result, _ = sweep(tmp_path, [f"{spy}:make"])
     assert not result.failures
-    lines = found.read_text().splitlines()
-    assert len(lines) == STEPS and all(line.startswith("0 ['agent_0']") for line in lines)
+    lines = [x for x in capfd.readouterr().err.splitlines() if x.startswith("heap spy: ")]
+    assert len(lines) == STEPS and all(line == "heap spy: 0 ['agent_0']" for line in lines)
 
 
 def test_the_view_offers_the_description_and_refuses_the_state() -> None:
