@@ -10,12 +10,16 @@ import torch
 from mappo_training import checkpoint as ck
 from mappo_training.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 
+# The session's trained run is made once per worker: one worker runs the modules that read it.
+pytestmark = pytest.mark.xdist_group("trained_run")
+
 
 @pytest.fixture
 def good(trained_run):
     return load_checkpoint(trained_run[0] / "checkpoint.pt")
 
 
+@pytest.mark.slow
 def test_round_trip(good, tmp_path):
     path = save_checkpoint(good, tmp_path / "c.pt")
     again = load_checkpoint(path)

@@ -15,6 +15,9 @@ from mappo_training.trainer import train
 
 from .conftest import tiny_config
 
+# The finished run is made once: one worker runs every test that reads it.
+pytestmark = pytest.mark.xdist_group("cli_run")
+
 TINY = [
     "--scenario",
     "tracking",
@@ -76,6 +79,7 @@ def test_a_new_run_never_overwrites_a_folder_with_other_files(tmp_path: Path) ->
     assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]
 
 
+@pytest.mark.slow
 def test_resume_keeps_the_runs_own_settings_and_says_when_nothing_is_left(
     run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
