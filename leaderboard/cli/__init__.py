@@ -52,6 +52,7 @@ from leaderboard.cli.site import Site  # noqa: E402
 from leaderboard.cli.stress import Stress  # noqa: E402
 from leaderboard.cli.tensor_bench import TensorBench  # noqa: E402
 from leaderboard.cli.verify import Verify  # noqa: E402
+from leaderboard.sandbox.confine import not_dumpable  # noqa: E402
 from leaderboard.sandbox.factories import is_third_party  # noqa: E402
 
 __all__ = [
@@ -157,6 +158,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         argv = ["run", *argv]
     args = build_parser().parse_args(argv)
     _policy_path(args)
+    not_dumpable()  # the evaluator's records and envs: out of reach of every other process of its user
     return COMMANDS[args.study].execute(args, argv)
 
 

@@ -33,7 +33,7 @@ from tqdm import tqdm
 from leaderboard.evaluation.evaluate import EpisodeSpec, provenance, run_episode
 from leaderboard.evaluation.records import record_problem
 from leaderboard.execution.workers import WorkerPool
-from leaderboard.sandbox.confine import PolicyLimits
+from leaderboard.sandbox.confine import PolicyLimits, not_dumpable
 from leaderboard.sandbox.factories import PolicyError, is_third_party, policy_fingerprint
 from leaderboard.sandbox.host import Deadline, PolicyHost
 from leaderboard.sandbox.landlock import FULL_ABI
@@ -86,6 +86,7 @@ def spec_key(spec: EpisodeSpec) -> EpisodeKey:
 
 def _safe_run(spec: EpisodeSpec, timeout: float | None = None, limits: PolicyLimits | None = None) -> Outcome:
     """Run one episode; report an exception as a message so that one bad cell spares the rest."""
+    not_dumpable()  # a local worker is already; a Ray worker is made so here, before it holds an env
     try:
         record = run_episode(spec, timeout, limits)
     except Exception as err:  # any failure of a policy must not stop the sweep

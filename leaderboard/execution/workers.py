@@ -25,7 +25,8 @@ from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from typing import Any
 
-from leaderboard.sandbox.host import die_with_parent, mp_context
+from leaderboard.sandbox.confine import kill_tree, not_dumpable
+from leaderboard.sandbox.host import close_hosts, die_with_parent, mp_context, remove_scratch
 
 __all__ = ["WorkerPool"]
 
@@ -37,6 +38,7 @@ KILL_GRACE_S = 2.0
 
 def _worker_main(conn: Connection, fn: Callable[..., Outcome], parent_pid: int, path: list[str]) -> None:
     die_with_parent(parent_pid)
+    not_dumpable()  # it holds the env: no process of its user may read or write its memory
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle
     sys.path[:] = path
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -46,8 +48,9 @@ def _worker_main(conn: Connection, fn: Callable[..., Outcome], parent_pid: int, 
         try:
             item = conn.recv()
         except (EOFError, OSError):
-            os._exit(0)
+            item = None
         if item is None:
+            close_hosts()  # the policies' processes, their descendants and scratch folders
             os._exit(0)
         key, args = item
         try:
@@ -145,8 +148,10 @@ class WorkerPool:
 
     def _retire(self, worker: _Worker) -> None:
         if worker.process.is_alive():
-            worker.process.kill()
+            # With its policy hosts and whatever they started, which would outlive a plain kill.
+            kill_tree(worker.process.pid)
         worker.process.join(5)
+        remove_scratch(worker.process.pid)
         worker.conn.close()
         if worker in self._workers:
             self._workers.remove(worker)

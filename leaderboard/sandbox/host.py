@@ -21,6 +21,7 @@ from __future__ import annotations
 import atexit
 import ctypes
 import gc
+import glob
 import json
 import math
 import multiprocessing
@@ -44,10 +45,23 @@ from leaderboard.sandbox.confine import PolicyLimits, confine, cpu_seconds_used,
 from leaderboard.sandbox.factories import PolicyError, check_actions, check_protocol, load_factory, module_fingerprint
 from leaderboard.sandbox.view import EnvDescription, PolicyEnvView
 
-__all__ = ["Deadline", "PolicyHost", "PolicyTimeout", "RemotePolicy", "die_with_parent", "host_for", "pack", "unpack"]
+__all__ = [
+    "Deadline",
+    "PolicyHost",
+    "PolicyTimeout",
+    "RemotePolicy",
+    "close_hosts",
+    "die_with_parent",
+    "host_for",
+    "pack",
+    "remove_scratch",
+    "unpack",
+]
 
 #: The largest reply accepted from a policy's process (an (N, 5) float64 array is 40·N bytes).
 MAX_REPLY_BYTES = 1 << 26
+#: Scratch folders are ``$TMPDIR/spin-policy-<pid of the process that started the host>-XXXX``.
+SCRATCH_PREFIX = "spin-policy-"
 _PR_SET_PDEATHSIG = 1
 
 
@@ -247,7 +261,7 @@ class PolicyHost:
         #: The Landlock ABI the process runs under (0: none) and what that leaves unenforced.
         self.landlock_abi: int | None = None
         self.missing: list[str] = []
-        self.scratch = tempfile.mkdtemp(prefix="spin-policy-")
+        self.scratch = tempfile.mkdtemp(prefix=f"{SCRATCH_PREFIX}{os.getpid()}-")
         self._killed = False
         ctx = mp_context()
         self.conn, child = ctx.Pipe()
@@ -365,14 +379,21 @@ def host_for(name: str, deadline: Deadline, limits: PolicyLimits | None = None) 
     return host
 
 
-def _close_hosts() -> None:
+def close_hosts() -> None:
+    """Stop every host this process started (and delete their scratch folders)."""
     for host in list(_HOSTS.values()):
         host.close()
 
 
+def remove_scratch(owner_pid: int) -> None:
+    """Delete the scratch folders of the hosts that process ``owner_pid`` started (once it is gone)."""
+    for path in glob.glob(os.path.join(tempfile.gettempdir(), f"{SCRATCH_PREFIX}{int(owner_pid)}-*")):
+        shutil.rmtree(path, ignore_errors=True)
+
+
 # Registered after multiprocessing's own exit hook, so it runs first: that hook joins every
 # child process, which would wait for ever on a host still waiting for requests.
-atexit.register(_close_hosts)
+atexit.register(close_hosts)
 
 
 class RemotePolicy:
