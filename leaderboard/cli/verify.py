@@ -10,7 +10,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from leaderboard.argtypes import arg_type
+from leaderboard.argtypes import arg_type, nonneg_float
 from leaderboard.cli.base import SubCommand, at_least, fraction, grid_flags, usage_error
 from leaderboard.evaluation.arena import arena_flags
 from leaderboard.sandbox.factories import validate_policy_name
@@ -62,6 +62,22 @@ class Verify(SubCommand):
         p.add_argument(
             "--workers", type=at_least(1), default=1, metavar="W", help="local worker processes (default: 1)"
         )
+        p.add_argument(
+            "--noise",
+            nargs="+",
+            type=arg_type(nonneg_float),
+            default=[0.0],
+            metavar="SIGMA",
+            help="Gaussian observation-noise levels, each a cell (default: 0.0)",
+        )
+        p.add_argument(
+            "--dropout",
+            nargs="+",
+            type=arg_type(nonneg_float),
+            default=[0.0],
+            metavar="R",
+            help="coordinate-dropout rates, each a cell (default: 0.0)",
+        )
         arena_flags(p)
         p.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: results/verify)")
 
@@ -82,6 +98,8 @@ class Verify(SubCommand):
             confidence=args.confidence,
             density=args.density or "fixed",
             arena_size=args.arena_size,
+            noise=tuple(args.noise),
+            dropout=tuple(args.dropout),
         )
         out = args.out or Path("results") / "verify"
         report = (lambda text: None) if args.no_progress else (lambda text: print(text, file=sys.stderr))

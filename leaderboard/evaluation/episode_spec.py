@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import spin_envs
 from leaderboard.evaluation.arena import default_arena_size
 from leaderboard.evaluation.scenarios import resolve
 from leaderboard.evaluation.starts import RecordedStart
+from leaderboard.sandbox.seeds import PUBLIC_KEY
 
 
 @dataclass(frozen=True)
@@ -19,7 +20,8 @@ class EpisodeSpec:
         scenario: A registered scenario name or id (``spin_envs.scenario_names()``).
         policy: A built-in name (``spin_policies.POLICIES``) or ``"module:factory"``.
         n_agents: Swarm size ``N``.
-        seed: Seeds the env's reset, its stress wrappers and the policy's ``reset``.
+        seed: Seeds the env's reset and its stress wrappers; the policy's ``reset`` gets a seed
+            derived from it (:func:`leaderboard.sandbox.seeds.policy_seed`).
         steps: Horizon ``T``.
         noise_sigma: Gaussian observation noise (0: none).
         dropout_rate: Coordinate dropout rate (0: none).
@@ -29,9 +31,11 @@ class EpisodeSpec:
         policy_options: Config overrides for a built-in policy, as sorted ``(name, value)``.
         env_options: Config overrides for the env, as sorted ``(name, value)``.
         start: A recorded start to replay (:mod:`leaderboard.evaluation.starts`) instead of the seeded
-            one; ``seed`` is then its trial index and still seeds the policy and the stress.
+            one; ``seed`` is then its trial index and still seeds the stress (and the policy's seed).
         arena_size: The arena side ``L`` (:mod:`leaderboard.evaluation.arena`); ``None``: the one in
             ``env_options``, else the scenario's default. Part of the key, always as a number.
+        seed_key: The key of the policy's seed (:func:`leaderboard.sandbox.seeds.policy_seed`):
+            the public one, or ``verify``'s secret one. Not part of the key, never printed.
     """
 
     scenario: str
@@ -47,6 +51,7 @@ class EpisodeSpec:
     env_options: tuple[tuple[str, Any], ...] = ()
     start: RecordedStart | None = None
     arena_size: float | None = None
+    seed_key: bytes = field(default=PUBLIC_KEY, repr=False)
 
     def __post_init__(self) -> None:
         # Env overrides change the episode, so they must be part of its identity in the store.

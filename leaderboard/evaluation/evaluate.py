@@ -2,7 +2,9 @@
 
 An episode is a pure function of its :class:`EpisodeSpec`: the env is built and reset from
 the spec's seed (so every policy sees the same start, targets and observation noise), the
-policy is reset with the same seed, and the metrics (docs/leaderboard.md) are computed from the env's
+policy is reset with a seed derived from it and the policy's name
+(:func:`leaderboard.sandbox.seeds.policy_seed`: never the env's seed, which would let it rebuild
+the episode), and the metrics (docs/leaderboard.md) are computed from the env's
 ground truth (``env.unwrapped.positions`` / ``targets``), never from the possibly noisy
 observations the policy acted on.
 
@@ -67,6 +69,7 @@ from leaderboard.evaluation.starts import RecordedStart
 from leaderboard.sandbox.confine import PolicyLimits
 from leaderboard.sandbox.factories import PolicyError, build_policy, check_actions, is_third_party, policy_fingerprint
 from leaderboard.sandbox.host import Deadline, RemotePolicy, host_for
+from leaderboard.sandbox.seeds import PUBLIC_KEY, policy_seed
 from leaderboard.sandbox.view import EnvDescription
 from spin_envs.config import WorldConfig
 from spin_policies.topology import build_topology
@@ -140,17 +143,20 @@ def rollout(
     steps: int | None = None,
     who: str = "policy",
     options: Mapping[str, Any] | None = None,
+    seed_key: bytes = PUBLIC_KEY,
 ) -> Rollout:
     """Roll ``policy`` through ``env`` for one episode and record the ground truth.
 
     Args:
         env: A spin_envs parallel env (possibly stress-wrapped).
         policy: Anything with ``reset(seed)`` and ``act(obs_dict) -> action dict``.
-        seed: Seeds ``env.reset`` and ``policy.reset``.
+        seed: Seeds ``env.reset``; ``policy.reset`` gets ``policy_seed(seed, who, seed_key)``
+            (:mod:`leaderboard.sandbox.seeds`), so that it cannot rebuild the episode.
         steps: Steps to take (default: the env's horizon).
         who: The policy's name, for error messages.
         options: ``env.reset`` options (a recorded start: ``positions``, ``velocities``,
             ``target_path``); ``None`` for the seeded start.
+        seed_key: The key of the policy's seed (``verify`` uses a secret one).
 
     Raises:
         PolicyError: if the policy returns actions outside the action space.
@@ -158,7 +164,7 @@ def rollout(
     base = env.unwrapped
     horizon = base.max_cycles if steps is None else int(steps)
     obs, _ = env.reset(seed=seed, options=None if options is None else dict(options))
-    policy.reset(seed)
+    policy.reset(policy_seed(seed, who, seed_key))
     agents = list(base.possible_agents)
     positions, targets = [base.positions], [base.targets]
     entropies, act_s, env_s = np.zeros(horizon), np.zeros(horizon), np.zeros(horizon)
@@ -275,9 +281,11 @@ def _episode(
     steps: int,
     who: str,
     recorded: RecordedStart | None = None,
+    seed_key: bytes = PUBLIC_KEY,
 ) -> dict[str, Any]:
     start = time.perf_counter()
-    run = rollout(env, policy, seed, steps, who, None if recorded is None else recorded.reset_options(steps))
+    options = None if recorded is None else recorded.reset_options(steps)
+    run = rollout(env, policy, seed, steps, who, options, seed_key)
     base, cfg = env.unwrapped, env.unwrapped.config
     record = dict(spec_fields)
     record["arena_size"] = float(cfg.arena_size)
@@ -316,7 +324,8 @@ def run_episode(spec: EpisodeSpec, timeout: float | None = None, limits: PolicyL
         else:
             policy = build_policy(spec.policy, env, dict(spec.policy_options))
             fingerprint = policy_fingerprint(spec.policy, spec.scenario, dict(spec.policy_options))
-        record = _episode(env, policy, spec.key_fields(), spec.seed, spec.steps, spec.policy, spec.start)
+        fields = spec.key_fields()
+        record = _episode(env, policy, fields, spec.seed, spec.steps, spec.policy, spec.start, spec.seed_key)
         record["fingerprint"] = fingerprint
         return record
     finally:

@@ -5,7 +5,11 @@ check scores the policy again on ``fresh`` seeds drawn from the operating system
 randomness (:mod:`secrets`), distinct from the public ones, and scored through the sweep
 runner (isolated workers, third-party code in processes of its own) into a private
 temporary store; the seeds reach the output (``fresh_seeds.json``, ``fresh_results.jsonl``)
-only after every fresh episode has been scored.
+only after every fresh episode has been scored. The policy never sees an env seed anyway (its
+``reset`` gets :func:`leaderboard.sandbox.seeds.policy_seed`), and here that seed is derived
+with a secret key too (in ``fresh_seeds.json`` afterwards, so the fresh run can be replayed):
+a policy that rebuilds the public episodes from the documented derivation cannot rebuild these,
+so whatever it gained that way shows as a ``better`` flag.
 
 Per cell (scenario, method, N, T, σ, r) it compares the IQM of the final task metric over
 the public seeds with the fresh seeds:
@@ -43,6 +47,7 @@ from leaderboard.evaluation.evaluate import EpisodeSpec
 from leaderboard.execution.parallel import run_sweep
 from leaderboard.reports.table_files import format_markdown_table, write_table
 from leaderboard.reports.tables import label
+from leaderboard.sandbox.seeds import secret_key
 from leaderboard.stats import CONFIDENCE, iqm_interval, iqm_range
 from leaderboard.storage.files import atomic_write_text
 from leaderboard.storage.store import ResultStore, episode_key
@@ -77,6 +82,8 @@ class VerifyConfig:
         confidence: Coverage of every interval.
         density: How the arena grows with ``N`` (:mod:`leaderboard.evaluation.arena`).
         arena_size: One arena side for every ``N`` instead (``None``: from ``density``).
+        noise: Observation noise levels σ (each a cell of its own).
+        dropout: Coordinate dropout rates (each a cell of its own).
     """
 
     policy: str
@@ -88,8 +95,14 @@ class VerifyConfig:
     confidence: float = CONFIDENCE
     density: str = "fixed"
     arena_size: float | None = None
+    noise: tuple[float, ...] = (0.0,)
+    dropout: tuple[float, ...] = (0.0,)
 
     def __post_init__(self) -> None:
+        if not self.noise or not self.dropout:
+            raise ValueError(
+                f"noise={self.noise!r}, dropout={self.dropout!r} is invalid: expected at least one level each"
+            )
         if self.fresh < 2:
             raise ValueError(f"fresh={self.fresh!r} is invalid: expected an integer >= 2")
         if not self.public_seeds:
@@ -218,6 +231,8 @@ def _public_records(cfg: VerifyConfig, public_dir: Path | None, out: Path, worke
             steps=cfg.steps,
             density=cfg.density,
             arena_size=cfg.arena_size,
+            noise=cfg.noise,
+            dropout=cfg.dropout,
         ),
     )
     if public_dir is None:
@@ -262,8 +277,11 @@ def run_verify(
         cfg, None if public_dir is None else Path(public_dir), folder, workers, progress
     )
     seeds = draw_fresh_seeds(cfg.fresh, exclude=cfg.public_seeds)
+    # The policies' seeds are derived with a secret key too: with the public one, a policy could
+    # search the seed range for the env seed its own seed came from.
+    key = secret_key()
     cells = list(dict.fromkeys(replace(s, seed=0) for s in plan.specs))
-    specs = [replace(cell, seed=seed) for cell in cells for seed in seeds]
+    specs = [replace(cell, seed=seed, seed_key=key) for cell in cells for seed in seeds]
     report(f"scoring {cfg.policy} on {len(seeds)} fresh seeds x {len(cells)} cells ({len(specs)} episodes)")
     start = time.perf_counter()
     fresh, errors = _score(specs, workers)
@@ -273,7 +291,14 @@ def run_verify(
     atomic_write_text(folder / "fresh_results.jsonl", "".join(json.dumps(r) + "\n" for r in fresh))
     atomic_write_text(
         folder / "fresh_seeds.json",
-        json.dumps({"seeds": seeds, "source": "secrets.randbelow (the OS's randomness)", "range": FRESH_SEED_RANGE})
+        json.dumps(
+            {
+                "seeds": seeds,
+                "source": "secrets.randbelow (the OS's randomness)",
+                "range": FRESH_SEED_RANGE,
+                "policy_seed_key": key.hex(),
+            }
+        )
         + "\n",
     )
     rows = compare(public, fresh, cfg.confidence)

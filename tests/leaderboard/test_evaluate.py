@@ -18,6 +18,7 @@ from leaderboard.evaluation.evaluate import (
     run_episode,
     score,
 )
+from leaderboard.sandbox.seeds import policy_seed
 from spin_policies.topology import build_topology
 
 STEPS = 25
@@ -111,7 +112,7 @@ def test_policy_entropy_uses_the_behaviour_distribution_when_there_is_one() -> N
     uniform = ConstantPolicy(env, [1, 0, 0, 0, 0], distribution=[0.2] * 5)
     (record,) = evaluate(uniform, env, [0])
     assert record["policy_entropy"] == pytest.approx(math.log(5))
-    assert uniform.seeds == [0]
+    assert uniform.seeds == [policy_seed(0, "ConstantPolicy")]  # derived, never the env's seed
 
 
 def test_policy_entropy_falls_back_to_the_normalised_action() -> None:

@@ -1,7 +1,9 @@
 """A policy tuned to the public seeds, for the verification tests: it plays well only where it was scored.
 
 ``make_policy(env)`` acts as APF on the leaderboard's public seeds 0–4 and uniformly at
-random on every other seed, the behaviour of a submission that memorised its evaluation.
+random on every other seed, the behaviour of a submission that memorised its evaluation: it
+gets a seed derived from the env's (:func:`leaderboard.sandbox.seeds.policy_seed`), and the
+public derivation is documented, so it memorises the derived seeds of the public ones.
 ``make_watching_policy(env)`` checks that its fresh seeds are not on disk before it plays.
 """
 
@@ -12,8 +14,9 @@ from pathlib import Path
 from typing import Any
 
 import spin_policies
+from leaderboard.sandbox.seeds import policy_seed
 
-PUBLIC_SEEDS = frozenset(range(5))
+PUBLIC_SEEDS = frozenset(policy_seed(s, "tuned_policy:make_policy") for s in range(5))
 
 
 class PublicSeedPolicy:
