@@ -320,13 +320,14 @@ def run_episode(spec: EpisodeSpec, timeout: float | None = None, limits: PolicyL
     try:
         if host is not None:
             policy: Any = RemotePolicy(host, EnvDescription.of(env), deadline)
-            fingerprint = host.fingerprint
         else:
-            policy = build_policy(spec.policy, env, dict(spec.policy_options))
+            # First: it refuses a checkpoint that is no regular file before anything loads it.
             fingerprint = policy_fingerprint(spec.policy, spec.scenario, dict(spec.policy_options))
+            policy = build_policy(spec.policy, env, dict(spec.policy_options))
         fields = spec.key_fields()
         record = _episode(env, policy, fields, spec.seed, spec.steps, spec.policy, spec.start, spec.seed_key)
-        record["fingerprint"] = fingerprint
+        # Read after the episode: it covers the local modules the policy imported while playing it.
+        record["fingerprint"] = host.fingerprint if host is not None else fingerprint
         return record
     finally:
         env.close()

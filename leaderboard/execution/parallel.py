@@ -320,7 +320,12 @@ def run_sweep(
         probes.update((name, PolicyHost(name, limits)) for name in third_party)
         for spec in unique:
             if not is_third_party(spec.policy):
-                consider(spec, policy_fingerprint(spec.policy, spec.scenario, dict(spec.policy_options)))
+                try:
+                    fingerprint = policy_fingerprint(spec.policy, spec.scenario, dict(spec.policy_options))
+                except PolicyError as err:  # a checkpoint that is no regular file: this cell only
+                    finish(spec, ("error", str(err)))
+                    continue
+                consider(spec, fingerprint)
         bar.update(result.reused)
         if backend == "ray":
             for name in list(probes):

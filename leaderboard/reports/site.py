@@ -19,7 +19,7 @@ import csv
 import datetime
 import html
 import math
-import shutil
+import stat
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -31,9 +31,10 @@ import numpy as np
 
 from leaderboard.evaluation.scenarios import ordered_scenarios, scenario_label
 from leaderboard.reports import tables
-from leaderboard.storage.files import atomic_write_text
+from leaderboard.sandbox.factories import read_regular_file
+from leaderboard.storage.files import atomic_write_bytes, atomic_write_text
 from leaderboard.storage.manifest import MANIFEST, read_manifest
-from leaderboard.storage.store import ResultStore
+from leaderboard.storage.store import ResultStore, current_records
 
 __all__ = ["STUDY_TITLES", "build_site", "detect_study"]
 
@@ -73,6 +74,8 @@ _FIGURE_STUDY = {
 _IDENTITY = ("Scenario", "scenario", "method", "coupling", "variant", "label")
 _METHOD_COLUMNS = ("Method", "label", "method")
 _LINKED = (".jsonl", ".csv", ".md", ".json")
+#: The largest file of a results folder the site copies.
+MAX_PUBLISHED_BYTES = 1 << 30
 
 
 def detect_study(folder: str | Path) -> str:
@@ -118,8 +121,22 @@ def _rows(study: str, folder: Path) -> tuple[list[dict[str, Any]], list[dict[str
         return (_read_csv(path) if path.is_file() else []), []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # a corrupt line is the sweep's to report
-        records = ResultStore(folder / "results.jsonl").load(strict=False).records
+        records = current_records(ResultStore(folder / "results.jsonl").load(strict=False).records)
     return (_SWEEP_TABLES[study](records) if records else []), records
+
+
+def _publishable(folder: Path) -> list[Path]:
+    """The folder's own result files: regular files, not symlinks, with a linked suffix or ``.png``.
+
+    ``lstat`` decides, so a symlink (to ``/etc/passwd``, to a file of another folder) is never
+    followed, and only the folder's direct entries are listed: nothing outside it is copied.
+    """
+    found = []
+    for p in folder.iterdir():
+        info = p.lstat()
+        if stat.S_ISREG(info.st_mode) and p.suffix in (*_LINKED, ".png") and info.st_size <= MAX_PUBLISHED_BYTES:
+            found.append(p)
+    return sorted(found)
 
 
 def _fmt(value: Any) -> str:
@@ -245,9 +262,9 @@ def _section(folder: Path, slug: str, site: Path, repeated: bool) -> _Section:
     rows, records = _rows(study, folder)
     data = site / "data" / slug
     data.mkdir(parents=True, exist_ok=True)
-    files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix in (*_LINKED, ".png"))
+    files = _publishable(folder)
     for p in files:
-        shutil.copy2(p, data / p.name)
+        atomic_write_bytes(data / p.name, read_regular_file(p, MAX_PUBLISHED_BYTES, "site file"))
     links = " · ".join(
         f'<a href="data/{slug}/{html.escape(p.name)}">{html.escape(p.name)}</a>' for p in files if p.suffix in _LINKED
     )

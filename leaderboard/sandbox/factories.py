@@ -11,7 +11,11 @@ the env itself.
 A fingerprint says what produced a record, so that a rerun reuses a record only while it
 still holds: ``spin-bench <version>`` for a built-in policy (plus the SHA-256 of the
 checkpoint file's bytes for MAPPO), ``source sha256:…`` over the module's source and that of
-the local modules it imports for a third-party one (:func:`module_fingerprint`).
+the local modules it imports for a third-party one (:func:`module_fingerprint`), at import or
+later, in its factory or its ``act`` (its host adds those as they appear), and the data files
+it declares in a module attribute :data:`DATA_FILES_ATTRIBUTE`, e.g.
+``SPIN_BENCH_DATA_FILES = ("weights.npz",)`` (paths relative to the module's folder).
+Environment variables a policy reads are not covered.
 """
 
 from __future__ import annotations
@@ -21,6 +25,8 @@ import hashlib
 import importlib
 import importlib.util
 import json
+import os
+import stat
 import sys
 import sysconfig
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -35,14 +41,20 @@ from leaderboard.methods import method_entry
 from leaderboard.sandbox.view import EnvDescription, PolicyEnvView
 
 __all__ = [
+    "DATA_FILES_ATTRIBUTE",
+    "MAX_CHECKPOINT_BYTES",
+    "MAX_FILE_BYTES",
     "PolicyError",
     "build_policy",
     "check_actions",
     "display_name",
+    "file_digest",
     "is_third_party",
     "load_factory",
+    "local_modules",
     "module_fingerprint",
     "policy_fingerprint",
+    "read_regular_file",
     "validate_policy_name",
 ]
 
@@ -50,6 +62,12 @@ __all__ = [
 ACTION_TOL = 1e-6
 #: spin-bench's own packages: their code is covered by the package version, not by a source hash.
 OWN_PACKAGES = ("spin_envs", "spin_policies", "mappo_training", "leaderboard")
+#: The largest policy source or declared data file that is hashed for a fingerprint.
+MAX_FILE_BYTES = 64 << 20
+#: The module attribute in which a policy declares the data files its fingerprint covers.
+DATA_FILES_ATTRIBUTE = "SPIN_BENCH_DATA_FILES"
+#: The largest checkpoint accepted (the shipped ones are a small fraction of it).
+MAX_CHECKPOINT_BYTES = 256 << 20
 
 
 class PolicyError(ValueError):
@@ -203,28 +221,78 @@ def _package_version() -> str:
         return spin_envs.__version__
 
 
-@functools.lru_cache(maxsize=64)
-def _file_digest(path: str, size: int, mtime_ns: int) -> str:
-    # Keyed by size and mtime as well, so that a file rewritten during a sweep is read again.
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+_KINDS = {stat.S_IFIFO: "a FIFO", stat.S_IFCHR: "a character device", stat.S_IFBLK: "a block device"}
+_KINDS |= {stat.S_IFSOCK: "a socket", stat.S_IFDIR: "a folder"}
 
 
-def file_digest(path: str | Path) -> str | None:
-    """SHA-256 of a file's bytes, or ``None`` if it cannot be read."""
+def read_regular_file(path: str | Path, max_bytes: int = MAX_FILE_BYTES, what: str = "file") -> bytes:
+    """The bytes of ``path`` if it is a regular file (a symlink to one counts) of at most ``max_bytes``.
+
+    It never blocks or reads without bound: the file is opened non-blocking (a FIFO swapped in
+    after a check does not wait for a writer) and its type and size are read from the open
+    descriptor, so a FIFO, a device (``/dev/zero``), a socket or an oversized file is refused
+    before any byte is read, and at most ``max_bytes + 1`` bytes are ever read.
+
+    Raises:
+        OSError: if it cannot be opened.
+        ValueError: naming the file, if it is not a regular file or is larger than ``max_bytes``.
+    """
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
     try:
-        stat = Path(path).stat()
-        return _file_digest(str(path), stat.st_size, stat.st_mtime_ns)
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            kind = _KINDS.get(stat.S_IFMT(info.st_mode), "not a regular file")
+            raise ValueError(f"{what} {path} is invalid: it is {kind}; expected a regular file")
+        chunks, size = [], 0
+        while size <= max_bytes:
+            chunk = os.read(fd, min(1 << 20, max_bytes + 1 - size))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+        if size > max_bytes or info.st_size > max_bytes:
+            raise ValueError(
+                f"{what} {path} is invalid: it has more than {max_bytes:,} bytes; expected at most {max_bytes:,}"
+            )
+        return b"".join(chunks)
+    finally:
+        os.close(fd)
+
+
+@functools.lru_cache(maxsize=64)
+def _file_digest(path: str, size: int, mtime_ns: int, max_bytes: int, what: str) -> str:
+    # Keyed by size and mtime as well, so that a file rewritten during a sweep is read again.
+    return hashlib.sha256(read_regular_file(path, max_bytes, what)).hexdigest()
+
+
+def file_digest(path: str | Path, max_bytes: int = MAX_FILE_BYTES, what: str = "file") -> str | None:
+    """SHA-256 of a regular file's bytes (see :func:`read_regular_file`), or ``None`` if it cannot be read.
+
+    Raises:
+        ValueError: naming the file, if it is not a regular file or is larger than ``max_bytes``.
+    """
+    try:
+        info = os.stat(path)
+        return _file_digest(str(path), info.st_size, info.st_mtime_ns, max_bytes, what)
     except OSError:
         return None
 
 
 def policy_fingerprint(name: str, scenario: str, options: Mapping[str, Any] | None = None) -> str:
-    """The fingerprint of a built-in policy: the package version, and a learned policy's checkpoint bytes."""
+    """The fingerprint of a built-in policy: the package version, and a learned policy's checkpoint bytes.
+
+    Raises:
+        PolicyError: naming the file, if the checkpoint is not a regular file of at most
+            :data:`MAX_CHECKPOINT_BYTES` (a FIFO, ``/dev/zero``, an oversized file).
+    """
     text = f"spin-bench {_package_version()}"
     entry = method_entry(name)
     if entry.needs_checkpoint:
         path = entry.checkpoint_path(scenario, dict(options or {}))
-        digest = file_digest(path) if path else None
+        try:
+            digest = file_digest(path, MAX_CHECKPOINT_BYTES, f"{name} checkpoint") if path else None
+        except ValueError as err:
+            raise PolicyError(str(err)) from None
         text += f"; checkpoint sha256:{digest[:16]}" if digest else "; checkpoint missing"
     return text
 
@@ -237,18 +305,55 @@ def _is_local_source(path: str) -> bool:
     return not any(resolved.is_relative_to(Path(r).resolve()) for r in roots | own)
 
 
+def local_modules(names: Iterable[str]) -> set[str]:
+    """Those of ``names`` whose module in ``sys.modules`` has local source (user code, see the module doc)."""
+    found = set()
+    for name in names:
+        path = getattr(sys.modules.get(name), "__file__", None)
+        if isinstance(path, str) and _is_local_source(path):
+            found.add(name)
+    return found
+
+
+def declared_data_files(module_name: str) -> list[str]:
+    """The data files the module declares in :data:`DATA_FILES_ATTRIBUTE`, as absolute paths.
+
+    Raises:
+        PolicyError: if the attribute is not a sequence of path strings.
+    """
+    module = sys.modules.get(module_name)
+    declared = getattr(module, DATA_FILES_ATTRIBUTE, ())
+    if isinstance(declared, (str, bytes)) or not all(isinstance(p, str) for p in declared):
+        raise PolicyError(
+            f"{module_name}.{DATA_FILES_ATTRIBUTE}={declared!r} is invalid: expected a tuple of path strings"
+        )
+    folder = Path(str(getattr(module, "__file__", None) or ".")).parent
+    return [str(folder / p) for p in declared]
+
+
 def module_fingerprint(module_name: str, imported: Iterable[str] = ()) -> str:
-    """``source sha256:…`` over a third-party module's file and the local modules it imported.
+    """``source sha256:…`` over a third-party module's file, the local modules it imported and its data files.
 
     Args:
         module_name: The policy's module (already imported).
-        imported: Names of the modules its import added to ``sys.modules``; those whose source
-            is local (not the standard library, an installed package or spin-bench) count too.
+        imported: Names of the modules it added to ``sys.modules`` (at import or since); those
+            whose source is local (not the standard library, an installed package or spin-bench)
+            count too.
+
+    Raises:
+        PolicyError: if a source or declared data file is not a regular file of at most
+            :data:`MAX_FILE_BYTES`, or the declaration is malformed.
     """
     files: dict[str, str | None] = {}
-    for name in sorted({module_name, *imported}):
-        path = getattr(sys.modules.get(name), "__file__", None)
-        if path and (name == module_name or _is_local_source(path)):
-            files[name] = file_digest(path)
+    data = declared_data_files(module_name)
+    try:
+        for name in sorted({module_name, *imported}):
+            path = getattr(sys.modules.get(name), "__file__", None)
+            if path and (name == module_name or _is_local_source(path)):
+                files[name] = file_digest(path, MAX_FILE_BYTES, "policy source")
+        for path in data:
+            files[f"data:{path}"] = file_digest(path, MAX_FILE_BYTES, f"{DATA_FILES_ATTRIBUTE} entry")
+    except ValueError as err:
+        raise PolicyError(f"policy module {module_name!r}: {err}") from None
     blob = json.dumps(files, sort_keys=True).encode()
     return f"source sha256:{hashlib.sha256(blob).hexdigest()[:16]}"

@@ -42,8 +42,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from leaderboard.sandbox.confine import PolicyLimits, confine, cpu_seconds_used, kill_tree
-from leaderboard.sandbox.factories import PolicyError, check_actions, check_protocol, load_factory, module_fingerprint
+from leaderboard.sandbox.factories import (
+    PolicyError,
+    check_actions,
+    check_protocol,
+    load_factory,
+    local_modules,
+    module_fingerprint,
+)
 from leaderboard.sandbox.view import EnvDescription, PolicyEnvView
+from leaderboard.sandbox.wire import MAX_REPLY_BYTES, pack, unpack
 
 __all__ = [
     "Deadline",
@@ -58,8 +66,6 @@ __all__ = [
     "unpack",
 ]
 
-#: The largest reply accepted from a policy's process (an (N, 5) float64 array is 40·N bytes).
-MAX_REPLY_BYTES = 1 << 26
 #: Scratch folders are ``$TMPDIR/spin-policy-<pid of the process that started the host>-XXXX``.
 SCRATCH_PREFIX = "spin-policy-"
 _PR_SET_PDEATHSIG = 1
@@ -124,45 +130,6 @@ def mp_context() -> Any:  # a ForkContext or a SpawnContext
     return multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
 
 
-# ----------------------------------------------------------------------------- the wire
-
-
-def pack(header: Mapping[str, Any], arrays: Mapping[str, NDArray[Any]] | None = None) -> bytes:
-    """A reply: 4-byte header length, a JSON header, then each array's float64 bytes."""
-    chunks, metas = [], []
-    for name, array in (arrays or {}).items():
-        data = np.ascontiguousarray(array, dtype="<f8")
-        metas.append([name, list(data.shape)])
-        chunks.append(data.tobytes())
-    head = json.dumps({**header, "arrays": metas}).encode()
-    return len(head).to_bytes(4, "little") + head + b"".join(chunks)
-
-
-def unpack(data: bytes) -> tuple[dict[str, Any], dict[str, NDArray[np.float64]]]:
-    """Parse a :func:`pack`-ed reply, checking every length.
-
-    Raises:
-        ValueError: if the bytes are not a well-formed reply.
-    """
-    size = int.from_bytes(data[:4], "little")
-    header = json.loads(data[4 : 4 + size].decode("utf-8"))
-    if not isinstance(header, dict) or not isinstance(header.get("arrays"), list):
-        raise ValueError("the header is not a JSON object with an 'arrays' list")
-    arrays, offset = {}, 4 + size
-    for meta in header.pop("arrays"):
-        name, shape = meta
-        if not isinstance(name, str) or not all(isinstance(d, int) and 0 <= d < 2**31 for d in shape):
-            raise ValueError(f"bad array entry {meta!r}")
-        nbytes = 8 * math.prod(shape)
-        if offset + nbytes > len(data):
-            raise ValueError("the arrays are shorter than their header says")
-        arrays[name] = np.frombuffer(data, "<f8", math.prod(shape), offset).reshape(shape).copy()
-        offset += nbytes
-    if offset != len(data):
-        raise ValueError("trailing bytes after the arrays")
-    return header, arrays
-
-
 def _describe(err: BaseException) -> str:
     text = str(err)
     return f"{type(err).__name__}: {text}" if text else type(err).__name__
@@ -191,9 +158,11 @@ def _host_main(
     # The streams may have wrapped a descriptor that confine() closed (a caller's capture file).
     sys.stdout, sys.stderr = (open(fd, "w", buffering=1, errors="backslashreplace", closefd=False) for fd in (1, 2))
     before = set(sys.modules)
+    module = name.partition(":")[0]
     try:
         factory = load_factory(name)
-        fingerprint = module_fingerprint(name.partition(":")[0], set(sys.modules) - before)
+        imported = set(sys.modules) - before
+        fingerprint = module_fingerprint(module, imported)
     except PolicyError as err:
         memory = isinstance(err.__cause__, MemoryError)
         send(pack({"error": f"policy {name!r} {limits.memory_message()} at import" if memory else str(err)}))
@@ -207,6 +176,21 @@ def _host_main(
     send(pack({"fingerprint": fingerprint, "landlock_abi": status.abi, "missing": list(status.missing)}))
     policy: Any = None
     agents: tuple[str, ...] = ()
+    seen = len(sys.modules)
+
+    def refreshed() -> dict[str, str]:
+        """The fingerprint again, if the last request imported a local module (the factory's or act's own)."""
+        nonlocal seen, fingerprint
+        if len(sys.modules) == seen:  # the common case, in a step's time: nothing imported
+            return {}
+        seen = len(sys.modules)
+        late = local_modules(set(sys.modules) - before - imported)
+        if not late:
+            return {}
+        imported.update(late)
+        fingerprint = module_fingerprint(module, imported)
+        return {"fingerprint": fingerprint}
+
     while True:
         try:
             op, payload = conn.recv()
@@ -222,10 +206,10 @@ def _host_main(
                 except Exception as err:
                     raise PolicyError(f"policy factory {name!r} failed: {_describe(err)}") from None
                 policy, agents = check_protocol(policy, name), payload.agents
-                send(pack({"ok": True}))
+                send(pack({"ok": True, **refreshed()}))
             elif op == "reset":
                 policy.reset(payload)
-                send(pack({"ok": True}))
+                send(pack({"ok": True, **refreshed()}))
             elif op == "act":
                 observations = dict(zip(agents, payload, strict=True))
                 actions = check_actions(policy.act(observations), agents, name)
@@ -237,7 +221,7 @@ def _host_main(
                         arrays["distribution"] = np.asarray(dist, dtype=np.float64)
                     except (TypeError, ValueError) as err:
                         raise PolicyError(f"policy {name!r}: behaviour_distribution() is not numeric ({err})") from None
-                send(pack({"ok": True}, arrays))
+                send(pack({"ok": True, **refreshed()}, arrays))
         except PolicyError as err:
             memory = isinstance(err.__cause__, MemoryError) or "MemoryError" in str(err)
             send(pack({"error": f"policy {name!r} {limits.memory_message()} in {op}()" if memory else str(err)}))
@@ -304,6 +288,8 @@ class PolicyHost:
             raise PolicyError(f"the process of policy {self.name!r} sent a malformed reply ({err})") from None
         if "error" in header:
             raise PolicyError(str(header["error"]))
+        if "fingerprint" in header and self.fingerprint is not None:  # it imported more of its own code
+            self.fingerprint = str(header["fingerprint"])
         return header, arrays
 
     def handshake(self, deadline: Deadline) -> str:

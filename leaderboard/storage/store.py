@@ -24,7 +24,7 @@ import numpy as np
 
 __all__ = [
     "DEFAULT_GROUP_BY", "KEY_FIELDS", "CorruptRecordError", "EpisodeKey", "LoadResult",
-    "VOLATILE_FIELDS", "ResultStore", "differing_fields", "episode_key",
+    "VOLATILE_FIELDS", "ResultStore", "current_records", "differing_fields", "episode_key",
 ]  # fmt: skip
 
 KEY_FIELDS: tuple[str, ...] = (
@@ -299,3 +299,26 @@ def differing_fields(a: Mapping[str, Any], b: Mapping[str, Any], ignore: Iterabl
     """Fields (other than ``ignore``) whose values differ between two records of one episode."""
     skip = set(ignore)
     return sorted(k for k in set(a) | set(b) if k not in skip and a.get(k) != b.get(k))
+
+
+def current_records(records: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """The records a table shows, of a results file's lines in the order they were written.
+
+    One record per episode key, the last written (a rerun appends, it never rewrites); and
+    of each (policy, scenario, variant) only the records with the fingerprint of its latest
+    one, so that the rows of an edited policy never average its old and new code. ``table.md``
+    and ``spin-leaderboard site`` both select through this function.
+    """
+    latest: dict[EpisodeKey, dict[str, Any]] = {}
+    for record in records:
+        key = episode_key(record)
+        latest.pop(key, None)  # re-inserted last: dict order is the order of the newest lines
+        latest[key] = dict(record)
+    fingerprint: dict[tuple[Any, ...], Any] = {}
+    for record in latest.values():
+        fingerprint[(record.get("policy"), record.get("scenario"), record.get("variant"))] = record.get("fingerprint")
+    return [
+        r
+        for r in latest.values()
+        if r.get("fingerprint") == fingerprint[(r.get("policy"), r.get("scenario"), r.get("variant"))]
+    ]

@@ -39,7 +39,7 @@ from leaderboard.methods import TRAINER_METHOD, method_entry
 from leaderboard.reports.figures import method_colours
 from leaderboard.reports.table_files import write_study_tables
 from leaderboard.reports.tables import label as method_label
-from leaderboard.sandbox.factories import validate_policy_name
+from leaderboard.sandbox.factories import MAX_CHECKPOINT_BYTES, read_regular_file, validate_policy_name
 from leaderboard.stats import Interval, iqm_interval, versus
 from leaderboard.storage.manifest import write_manifest
 from leaderboard.storage.store import ResultStore
@@ -153,6 +153,10 @@ def snapshots_from_folder(folder: str | Path, label: str = "MAPPO") -> list[Snap
     out: list[Snapshot] = []
     seen: dict[tuple[str, int], Path] = {}
     for path in files:
+        try:
+            read_regular_file(path, MAX_CHECKPOINT_BYTES, "checkpoint")  # no FIFO, device or huge file
+        except (OSError, ValueError) as err:
+            raise ValueError(f"--runs {folder}: {err}") from None
         try:
             payload = load_checkpoint(path)
         except CheckpointError as err:

@@ -233,13 +233,14 @@ def test_a_policy_that_crashes_its_process_leaves_the_next_episode_a_fresh_one(t
         "flaky_policy",
         """
         import os
+        from leaderboard.sandbox.seeds import policy_seed
 
         def make(env):
             return Flaky(env.possible_agents)
 
         class Flaky(Hold):
             def reset(self, seed=None):
-                if seed == 0:
+                if seed == policy_seed(0, "flaky_policy:make"):  # the episode of env seed 0
                     os._exit(9)
         """,
     )
