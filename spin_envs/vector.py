@@ -25,6 +25,8 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from numpy.typing import NDArray
 
+import spin_envs.config as world_config
+from spin_envs.config import WorldConfig
 from spin_envs.env import build_config
 from spin_envs.registry import REGISTRY, resolve_id
 from spin_envs.scenarios.base import FloatArray
@@ -32,6 +34,27 @@ from spin_envs.world import BatchedWorld
 from spin_envs.wrappers import stress_layers
 
 _MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+
+
+def check_batch_memory(config: WorldConfig, num_envs: Any) -> None:
+    """Refuse ``num_envs`` copies of ``config`` whose estimated memory exceeds ``MAX_ENV_BYTES``.
+
+    The same limit as one env's config check (:meth:`~spin_envs.config.WorldConfig.estimated_bytes`
+    per copy), applied before anything is allocated. A ``num_envs`` that is no integer >= 1 is
+    left to :class:`~spin_envs.world.BatchedWorld`'s own message.
+
+    Raises:
+        ValueError: naming ``num_envs``, the estimate and the limit.
+    """
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        return
+    limit, each = world_config.MAX_ENV_BYTES, config.estimated_bytes()
+    need = int(num_envs) * each
+    if need > limit:
+        raise ValueError(
+            f"num_envs={int(num_envs)!r} is invalid: expected at most {limit // max(each, 1):,} copies of this "
+            f"config; they would need about {need / 2**30:.1f} GiB (limit MAX_ENV_BYTES = {limit / 2**30:.0f} GiB)"
+        )
 
 
 class SwarmVectorEnv(VectorEnv):
@@ -59,6 +82,7 @@ class SwarmVectorEnv(VectorEnv):
         entry = REGISTRY[resolve_id(env_id)]
         scenario = entry.env_cls.scenario
         self.config = build_config(scenario.config_cls, None, {**entry.defaults, **overrides})
+        check_batch_memory(self.config, num_envs)
         mode = autoreset_mode.value if isinstance(autoreset_mode, AutoresetMode) else autoreset_mode
         if mode not in _MODES:
             raise ValueError(f"autoreset_mode={autoreset_mode!r} is invalid: expected one of {list(_MODES)}")

@@ -13,15 +13,21 @@ Bad arguments raise ``ValueError`` naming the parameter, its value and what is a
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from leaderboard.sandbox.factories import PolicyError
+
 __all__ = [
+    "DISTRIBUTION_TOL",
     "action_as_distribution",
     "p90_and_mad",
     "path_length",
     "per_agent_policy_entropy",
     "policy_entropy",
+    "step_entropy",
     "steps_to_fraction",
 ]
 
@@ -130,3 +136,46 @@ def steps_to_fraction(trace: ArrayLike, fraction: float = 0.9, higher_is_better:
     if gain[-1] <= 0:
         return 0
     return int(np.argmax(gain >= fraction * gain[-1]))
+
+
+#: How far from 1 a behaviour distribution's row may sum (float32 softmax rows are well inside).
+DISTRIBUTION_TOL = 1e-5
+
+
+def step_entropy(policy: Any, actions: NDArray[np.float64], who: str) -> float:
+    """Mean over agents of the entropy of the behaviour distribution, else of the normalised action.
+
+    Args:
+        policy: The policy that produced ``actions``.
+        actions: ``(N, 5)`` actions of the step.
+        who: The policy's name, for error messages.
+
+    A policy that offers ``behaviour_entropy()`` (``(N,)`` nats, e.g. CBBA's over thousands of
+    slots) is asked that instead, so that no ``(N, K)`` distribution is built.
+
+    Raises:
+        PolicyError: if what the policy reports is no distribution (or no entropy) of its agents.
+    """
+    entropy = getattr(policy, "behaviour_entropy", None)
+    values = entropy() if callable(entropy) else None
+    if values is not None:
+        values = np.asarray(values, dtype=np.float64)
+        if values.shape != (actions.shape[0],) or not np.all(np.isfinite(values)) or values.min() < 0:
+            raise PolicyError(f"policy {who!r}: behaviour_entropy() must return N finite values >= 0")
+        return float(values.mean())
+    getter = getattr(policy, "behaviour_distribution", None)
+    dist = getter() if callable(getter) else None
+    if dist is None:
+        return policy_entropy(action_as_distribution(actions))
+    dist = np.asarray(dist, dtype=np.float64)
+    if dist.ndim != 2 or dist.shape[0] != actions.shape[0] or dist.shape[1] < 1:
+        raise PolicyError(f"policy {who!r}: behaviour_distribution() must return (N, K) rows, got shape {dist.shape}")
+    if not np.all(np.isfinite(dist)) or dist.min() < 0:
+        raise PolicyError(f"policy {who!r}: behaviour_distribution() must return finite values >= 0")
+    worst = float(np.abs(dist.sum(axis=1) - 1.0).max())
+    if worst > DISTRIBUTION_TOL:  # rescaled rows would hide a policy that reports what it does not do
+        raise PolicyError(
+            f"policy {who!r}: behaviour_distribution() rows must sum to 1 within {DISTRIBUTION_TOL:g}, "
+            f"one is off by {worst:.3g}"
+        )
+    return policy_entropy(dist)

@@ -62,13 +62,14 @@ from numpy.typing import NDArray
 import spin_envs
 from leaderboard.evaluation import metrics as M
 from leaderboard.evaluation import safety
+from leaderboard.evaluation.episode_metrics import DISTRIBUTION_TOL, step_entropy  # noqa: F401  (re-exported)
 from leaderboard.evaluation.episode_spec import EpisodeSpec
 from leaderboard.evaluation.records import RECORD_METRICS, record_problem  # re-exported: the evaluator's contract
 from leaderboard.evaluation.scenarios import resolve
 from leaderboard.evaluation.starts import RecordedStart
 from leaderboard.sandbox.confine import PolicyLimits
 from leaderboard.sandbox.factories import PolicyError, build_policy, check_actions, is_third_party, policy_fingerprint
-from leaderboard.sandbox.host import Deadline, RemotePolicy, host_for
+from leaderboard.sandbox.host import Deadline, PolicyHost, RemotePolicy, host_for
 from leaderboard.sandbox.seeds import PUBLIC_KEY, policy_seed
 from leaderboard.sandbox.view import EnvDescription
 from spin_envs.config import WorldConfig
@@ -111,31 +112,6 @@ class Rollout:
     env_cpu_seconds: NDArray[np.float64] | None = field(default=None, repr=False)
 
 
-def _step_entropy(policy: Any, actions: NDArray[np.float64], who: str) -> float:
-    """Mean over agents of the entropy of the behaviour distribution, else of the normalised action.
-
-    A policy that offers ``behaviour_entropy()`` (``(N,)`` nats, e.g. CBBA's over thousands of
-    slots) is asked that instead, so that no ``(N, K)`` distribution is built.
-    """
-    entropy = getattr(policy, "behaviour_entropy", None)
-    values = entropy() if callable(entropy) else None
-    if values is not None:
-        values = np.asarray(values, dtype=np.float64)
-        if values.shape != (actions.shape[0],) or not np.all(np.isfinite(values)) or values.min() < 0:
-            raise PolicyError(f"policy {who!r}: behaviour_entropy() must return N finite values >= 0")
-        return float(values.mean())
-    getter = getattr(policy, "behaviour_distribution", None)
-    dist = getter() if callable(getter) else None
-    if dist is None:
-        return M.policy_entropy(M.action_as_distribution(actions))
-    dist = np.asarray(dist, dtype=np.float64)
-    if dist.ndim != 2 or dist.shape[0] != actions.shape[0] or not np.all(np.isfinite(dist)) or dist.min() < 0:
-        raise PolicyError(
-            f"policy {who!r}: behaviour_distribution() must return finite non-negative (N, K) rows, got shape {dist.shape}"
-        )
-    return M.policy_entropy(dist)
-
-
 def rollout(
     env: Any,
     policy: Any,
@@ -175,7 +151,7 @@ def rollout(
         t1, c1 = time.perf_counter(), time.process_time()
         act_cpu[t] = c1 - c0
         array = check_actions(actions, agents, who)
-        entropies[t] = _step_entropy(policy, array, who)
+        entropies[t] = step_entropy(policy, array, who)
         c2, t2 = time.process_time(), time.perf_counter()
         obs, _, _, truncations, _ = env.step(actions)
         env_s[t], act_s[t] = time.perf_counter() - t2, t1 - t0
@@ -343,6 +319,7 @@ def evaluate(
     noise_sigma: float = 0.0,
     dropout_rate: float = 0.0,
     name: str | None = None,
+    sandbox: bool = False,
     **policy_options: Any,
 ) -> list[dict[str, Any]]:
     """Score a policy on the given seeds; one record per episode (see the module docstring).
@@ -359,15 +336,30 @@ def evaluate(
         noise_sigma: Observation noise when ``env`` is a name.
         dropout_rate: Coordinate dropout when ``env`` is a name.
         name: The ``policy`` field of the records (default: derived from ``policy``).
+        sandbox: Run a factory in a sandboxed process of its own, as a ``"module:factory"``
+            is (:mod:`leaderboard.sandbox.host`). Otherwise a factory or a policy object runs
+            in this process, with access to everything in it: trusted code only.
         **policy_options: Config overrides for a built-in policy (``coupling="interference"``).
+
+    Raises:
+        ValueError: if ``sandbox`` is asked for a policy object (it lives in this process already).
     """
     if isinstance(env, str):
         env = EpisodeSpec(env, "-", n_agents, 0, steps, noise_sigma, dropout_rate).make_env()
     base = env.unwrapped
     horizon = int(base.max_cycles)
+    own: PolicyHost | None = None
     if isinstance(policy, str) and is_third_party(policy):
         who = name or policy
         policy = RemotePolicy(host_for(policy, Deadline.after(None)), EnvDescription.of(env), Deadline.after(None))
+    elif sandbox and not isinstance(policy, str):
+        if hasattr(policy, "act"):
+            raise ValueError(f"sandbox=True is invalid for the policy object {policy!r}: expected a factory")
+        who = name or str(getattr(policy, "__qualname__", "factory"))
+        own = PolicyHost(who, factory=policy)
+        forever = Deadline.after(None)
+        own.handshake(forever)
+        policy = RemotePolicy(own, EnvDescription.of(env), forever)
     elif isinstance(policy, str) or callable(policy) and not hasattr(policy, "act"):
         who = name or (policy if isinstance(policy, str) else str(getattr(policy, "__qualname__", "factory")))
         policy = build_policy(policy, env, policy_options)
@@ -386,7 +378,11 @@ def evaluate(
         "variant": None,
         "starts": None,
     }
-    return [_episode(env, policy, {**fields, "seed": int(s)}, int(s), horizon, who) for s in seeds]
+    try:
+        return [_episode(env, policy, {**fields, "seed": int(s)}, int(s), horizon, who) for s in seeds]
+    finally:
+        if own is not None:
+            own.close()
 
 
 def _stress_of(env: Any) -> tuple[float, float]:

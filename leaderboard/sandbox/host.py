@@ -33,7 +33,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
@@ -136,7 +136,13 @@ def _describe(err: BaseException) -> str:
 
 
 def _host_main(
-    conn: Connection, name: str, parent_pid: int, path: list[str], limits: PolicyLimits, scratch: str
+    conn: Connection,
+    name: str,
+    parent_pid: int,
+    path: list[str],
+    limits: PolicyLimits,
+    scratch: str,
+    given: Callable[[Any], Any] | None = None,
 ) -> None:
     """The policy's process: confine, import, then answer build / reset / act until told to stop."""
     die_with_parent(parent_pid)
@@ -158,9 +164,9 @@ def _host_main(
     # The streams may have wrapped a descriptor that confine() closed (a caller's capture file).
     sys.stdout, sys.stderr = (open(fd, "w", buffering=1, errors="backslashreplace", closefd=False) for fd in (1, 2))
     before = set(sys.modules)
-    module = name.partition(":")[0]
+    module = name.partition(":")[0] if given is None else str(getattr(given, "__module__", "__main__"))
     try:
-        factory = load_factory(name)
+        factory = load_factory(name) if given is None else given
         imported = set(sys.modules) - before
         fingerprint = module_fingerprint(module, imported)
     except PolicyError as err:
@@ -235,11 +241,15 @@ class PolicyHost:
     """The client end of a third-party policy's process (see the module docstring).
 
     Args:
-        name: ``module:factory``.
+        name: ``module:factory``, or the records' name of ``factory``.
         limits: The limits of its process (:mod:`leaderboard.sandbox.confine`).
+        factory: A factory object to run instead of importing ``name`` (it reaches the process
+            by ``fork``, or pickled where processes are spawned).
     """
 
-    def __init__(self, name: str, limits: PolicyLimits | None = None) -> None:
+    def __init__(
+        self, name: str, limits: PolicyLimits | None = None, factory: Callable[[Any], Any] | None = None
+    ) -> None:
         self.name, self.limits = name, limits or PolicyLimits()
         self.fingerprint: str | None = None
         #: The Landlock ABI the process runs under (0: none) and what that leaves unenforced.
@@ -252,7 +262,7 @@ class PolicyHost:
         # Not a daemon: a policy may start processes of its own. It ends with its parent anyway.
         self.process = ctx.Process(
             target=_host_main,
-            args=(child, name, os.getpid(), list(sys.path), self.limits, self.scratch),
+            args=(child, name, os.getpid(), list(sys.path), self.limits, self.scratch, factory),
             name=f"policy {name}",
             daemon=False,
         )

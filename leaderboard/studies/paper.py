@@ -25,7 +25,7 @@ from leaderboard.reports import figures, stats_report, tables
 from leaderboard.reports.table_files import format_markdown_table, summarize, write_table
 from leaderboard.storage.files import FolderInUse, atomic_write_text, folder_lock
 from leaderboard.storage.manifest import write_manifest
-from leaderboard.storage.store import ResultStore
+from leaderboard.storage.store import ResultStore, current_records
 from leaderboard.studies.base import (
     EXIT_FAILED_CELLS,
     EXIT_IN_USE,
@@ -230,6 +230,7 @@ def _finish(
     except (ValueError, RuntimeError) as err:
         print(f"spin-leaderboard: error: {err}", file=sys.stderr)
         return EXIT_USAGE
+    records = current_records(records)  # the selection the site shows too
     failures_md = _failures_section(result) if result else ""
     reused = result.reused if result else 0
     failed = len(result.failures) if result else 0

@@ -22,6 +22,7 @@ from leaderboard import stats
 from leaderboard.evaluate import RECORD_METRICS, PolicyError, Rollout, record_problem, rollout, score
 from leaderboard.evaluation import metrics as M
 from leaderboard.evaluation import safety
+from leaderboard.evaluation.evaluate import DISTRIBUTION_TOL
 from leaderboard.studies import verify
 
 with warnings.catch_warnings():
@@ -200,13 +201,29 @@ def test_a_negative_behaviour_entropy_is_refused() -> None:
 
 
 def test_a_negative_behaviour_distribution_is_refused() -> None:
-    message = "policy 'p': behaviour_distribution() must return finite non-negative (N, K) rows"
-    bad_rows = [[0.5, 0.5], [1.0, 0.0], [1.5, -0.5]]
-    for bad in (bad_rows, [[0.5, 0.5], [1.0, 0.0]], [[0.5, np.nan], [1.0, 0.0], [1.0, 0.0]]):
-        with pytest.raises(PolicyError, match=re.escape(message)):
+    values = "policy 'p': behaviour_distribution() must return finite values >= 0"
+    shape = "policy 'p': behaviour_distribution() must return (N, K) rows, got shape (2, 2)"
+    for bad, message in (
+        ([[0.5, 0.5], [1.0, 0.0], [1.5, -0.5]], values),
+        ([[0.5, 0.5], [1.0, 0.0]], shape),
+        ([[0.5, np.nan], [1.0, 0.0], [1.0, 0.0]], values),
+    ):
+        with pytest.raises(PolicyError, match=f"^{re.escape(message)}$"):
             rollout(_env(), _Reporting(distribution=bad), 0, steps=1, who="p")
     run = rollout(_env(), _Reporting(distribution=[[0.5, 0.5], [1.0, 0.0], [0.0, 1.0]]), 0, steps=1, who="p")
     assert run.entropies[0] == pytest.approx(math.log(2.0) / 3.0)
+
+
+def test_a_behaviour_distribution_whose_rows_do_not_sum_to_one_is_refused_past_the_tolerance() -> None:
+    # Unnormalised weights over many columns once tabled an entropy above ln 5.
+    tol = DISTRIBUTION_TOL
+    on_the_line = 1.0 - tol  # sums to 1 - tol as floats round it: accepted
+    rollout(_env(), _Reporting(distribution=[[on_the_line, 0.0], [1.0, 0.0], [0.0, 1.0]]), 0, steps=1, who="p")
+    past = math.nextafter(on_the_line, 0.0)  # one float step further: refused
+    for rows, worst in (([[past, 0.0], [1.0, 0.0], [0.0, 1.0]], 1.0 - past), ([[1.0] * 1000] * 3, 999.0)):
+        message = f"policy 'p': behaviour_distribution() rows must sum to 1 within {tol:g}, one is off by {worst:.3g}"
+        with pytest.raises(PolicyError, match=f"^{re.escape(message)}$"):
+            rollout(_env(), _Reporting(distribution=rows), 0, steps=1, who="p")
 
 
 def test_the_initial_lloyd_cost_is_the_starts() -> None:

@@ -316,3 +316,44 @@ def test_the_host_reports_its_landlock_level_from_inside(monkeypatch: pytest.Mon
         assert host.missing == landlock.missing_protections(4)
     finally:
         host.close()
+
+
+# ----------------------------------------------------------------------------- evaluate(callable)
+
+
+class _Writes:
+    """A policy that tries to write the working folder from ``act``."""
+
+    def __init__(self, agents: list[str], target: str) -> None:
+        self.agents, self.target = agents, target
+
+    def reset(self, seed: int | None = None) -> None:
+        pass
+
+    def act(self, observations: dict[str, Any]) -> dict[str, Any]:
+        try:
+            with open(self.target, "w"):
+                raise RuntimeError("wrote the working folder")
+        except OSError as err:
+            raise RuntimeError(f"errno {err.errno}") from None
+
+
+def test_evaluate_runs_a_factory_in_the_sandbox_when_asked(tmp_path: Path) -> None:
+    from leaderboard.evaluation.evaluate import PolicyError, evaluate
+
+    target = str(tmp_path / "planted.txt")
+
+    def factory(view: Any) -> _Writes:
+        return _Writes(list(view.possible_agents), target)
+
+    with pytest.raises(
+        PolicyError,
+        match=r"^policy 'test_evaluate_runs_a_factory_in_the_sandbox_when_asked.<locals>.factory' raised RuntimeError: errno 13 in act\(\)$",
+    ):
+        evaluate(factory, "tracking", seeds=(0,), n_agents=4, steps=2, sandbox=True)
+    assert not Path(target).exists()
+    with pytest.raises(RuntimeError, match="^wrote the working folder$"):  # in-process: trusted code only
+        evaluate(factory, "tracking", seeds=(0,), n_agents=4, steps=2)
+    policy = _Writes(["agent_0"], target)
+    with pytest.raises(ValueError, match=r"^sandbox=True is invalid for the policy object .*: expected a factory$"):
+        evaluate(policy, "tracking", seeds=(0,), sandbox=True)
