@@ -405,6 +405,7 @@ class RemotePolicy:
         self.host, self.deadline = host, deadline
         self.agents = description.agents
         self._distribution: NDArray[np.float64] | None = None
+        host.handshake(deadline)  # its first message is the import's: never read it as a reply
         host.request("build", description, deadline)
 
     def reset(self, seed: int | None = None) -> None:
