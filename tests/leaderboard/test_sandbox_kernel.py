@@ -17,7 +17,7 @@ import pytest
 
 from leaderboard.evaluation.evaluate import EpisodeSpec
 from leaderboard.execution.parallel import run_sweep
-from leaderboard.sandbox import confine, landlock
+from leaderboard.sandbox import landlock
 from leaderboard.sandbox.confine import PolicyLimits, sandbox_summary
 from leaderboard.sandbox.host import Deadline, PolicyHost
 from leaderboard.storage.store import ResultStore
@@ -256,23 +256,21 @@ def test_no_detached_grandchild_outlives_its_episodes_nor_holds_an_inherited_fil
 
 
 def test_the_evaluator_processes_are_not_dumpable(tmp_path: Path, modules: Path) -> None:
+    # The host is forked from the worker that holds the env and inherits its dumpable flag
+    # (the sandbox itself never sets it): 0 there means 0 in the worker.
     name = attack(
         modules,
         "dump_reader",
         """
+        import ctypes
         class Attack(Hold):
             def act(self, observations):
-                with open(f"/proc/{os.getppid()}/status") as fh:
-                    owner = [line for line in fh if line.startswith("Uid:")]
-                raise RuntimeError(f"parent {os.getppid()} dumpable via status: {owner[0].split()[1]}")
+                flag = ctypes.CDLL(None).prctl(3, 0, 0, 0, 0)  # PR_GET_DUMPABLE
+                raise RuntimeError(f"dumpable {flag}")
         """,
     )
     _, errors, _ = sweep(tmp_path, name)
-    assert f"policy {name!r} raised RuntimeError: parent" in errors[name]
-    assert confine.not_dumpable()
-    import ctypes
-
-    assert ctypes.CDLL(None).prctl(3, 0, 0, 0, 0) == 0  # PR_GET_DUMPABLE: 0 in this evaluator now
+    assert errors[name] == f"policy {name!r} raised RuntimeError: dumpable 0 in act()"
 
 
 # ----------------------------------------------------------------------------- kernels without Landlock
@@ -357,3 +355,46 @@ def test_evaluate_runs_a_factory_in_the_sandbox_when_asked(tmp_path: Path) -> No
     policy = _Writes(["agent_0"], target)
     with pytest.raises(ValueError, match=r"^sandbox=True is invalid for the policy object .*: expected a factory$"):
         evaluate(policy, "tracking", seeds=(0,), sandbox=True)
+
+
+# ----------------------------------------------------------------------------- the same host on Ray
+
+MEM_AND_SIGNALS = """
+class Attack(Hold):
+    def act(self, observations):
+        answers = []
+        try:
+            with open(f"/proc/{os.getppid()}/mem", "r+b"):
+                answers.append("opened the worker's memory")
+        except OSError as err:
+            answers.append(f"mem errno {err.errno}")
+        try:
+            os.kill(os.getppid(), signal.SIGTERM)
+            answers.append("signalled the worker")
+        except OSError as err:
+            answers.append(f"kill errno {err.errno}")
+        raise RuntimeError(", ".join(answers))
+"""
+
+
+@pytest.mark.xdist_group("ray")  # one Ray runtime at a time, on one worker
+def test_a_policy_on_ray_runs_in_the_same_confined_host(
+    tmp_path: Path, modules: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    name = attack(modules, "ray_attack", MEM_AND_SIGNALS)
+    # Ray's workers are started by its own daemons: they find the module through PYTHONPATH.
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(modules), os.environ.get("PYTHONPATH", "")]))
+    specs = [EpisodeSpec("tracking", p, seed=0, steps=3) for p in ("apf", name)]
+    result = run_sweep(
+        specs,
+        ResultStore(tmp_path / "r.jsonl"),
+        workers=1,
+        backend="ray",
+        progress=False,
+        report=lambda _: None,
+        policy_limits=PolicyLimits(memory_bytes=1 << 30),
+    )
+    assert [r["policy"] for r in result.records] == ["apf"]
+    assert [f.message for f in result.failures] == [
+        f"policy {name!r} raised RuntimeError: mem errno 13, kill errno 1 in act()"
+    ]
