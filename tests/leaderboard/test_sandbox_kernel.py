@@ -181,6 +181,12 @@ def test_a_memory_bomb_fails_its_own_cells_naming_the_limit(tmp_path: Path, modu
     assert errors[name] == f"policy {name!r} exceeded the policy memory limit of 512 MiB (--policy-memory) in act()"
 
 
+def test_a_memory_bomb_at_import_fails_its_cells_naming_the_limit(tmp_path: Path, modules: Path) -> None:
+    name = attack(modules, "import_bomb", "hog = np.ones(1 << 28)\nclass Attack(Hold):\n    pass\n")
+    _, errors, _ = sweep(tmp_path, name, PolicyLimits(memory_bytes=512 << 20))
+    assert errors[name] == f"policy {name!r} exceeded the policy memory limit of 512 MiB (--policy-memory) at import"
+
+
 def test_a_cpu_hog_that_ignores_the_soft_limit_fails_naming_the_cpu_limit(tmp_path: Path, modules: Path) -> None:
     name = attack(
         modules,
