@@ -24,6 +24,7 @@ from typing import Any
 
 import spin_envs
 from mappo_training.config import TrainConfig
+from spin_envs.config import did_you_mean, unknown_name
 
 
 def _scenario(text: str) -> str:
@@ -47,7 +48,8 @@ def _scenario(text: str) -> str:
     except (KeyError, ValueError, TypeError):
         raise argparse.ArgumentTypeError(
             f"unknown scenario {name!r}: expected one of {spin_envs.scenario_names()}, a registered id "
-            f"{sorted(spin_envs.REGISTRY)} or module:id"
+            f"{sorted(spin_envs.REGISTRY)} or module:id."
+            + did_you_mean(name, [*spin_envs.scenario_names(), *spin_envs.REGISTRY])
         ) from None
 
 
@@ -76,6 +78,22 @@ def _parse_range(text: str | None) -> tuple[int, int] | None:
     if pair is None or not 1 <= pair[0] <= pair[1]:
         raise ValueError(f"--validated-n {text!r} is invalid: expected LOW:HIGH with integers 1 <= LOW <= HIGH")
     return pair
+
+
+def _env_threads(text: str) -> int:
+    """``--env-threads``: an integer in ``[1, NUMBA_NUM_THREADS]``."""
+    from spin_envs.kernels import available_threads
+
+    most = available_threads()
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if not 1 <= value <= most:
+        raise argparse.ArgumentTypeError(
+            f"expected an integer in [1, {most}] (NUMBA_NUM_THREADS caps it), got {text!r}"
+        )
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -171,8 +189,26 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="T",
         help="torch threads of this process (default: 1; small networks train fastest on one)",
     )
+    parser.add_argument(
+        "--env-threads",
+        type=_env_threads,
+        default=None,
+        metavar="T",
+        help="threads of the collection env's compiled kernels (default: auto, every core from 2048 agent-copies "
+        "E x N on, else 1); the batches are the same for any number",
+    )
     parser.add_argument("--no-progress", action="store_true", help="hide the tqdm progress bar")
     return parser
+
+
+def _unrecognized(parser: argparse.ArgumentParser, extras: list[str]) -> str:
+    """The usage error for leftover arguments: the first unknown option, the options and the closest one."""
+    # argparse has no public list of a parser's options; its actions are the documented way in.
+    options = [s for action in parser._actions for s in action.option_strings if s.startswith("--")]
+    unknown = [e.partition("=")[0] for e in extras if e.startswith("-") and e != "-"]
+    if not unknown:
+        return f"unrecognized arguments: {' '.join(extras)}"
+    return unknown_name("option", unknown[0], options)
 
 
 def _report(summary: dict[str, Any]) -> str:
@@ -192,7 +228,9 @@ def main(argv: list[str] | None = None) -> int:
         or a ``--resume`` that would change the run.
     """
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extras = parser.parse_known_args(argv)
+    if extras:
+        parser.error(_unrecognized(parser, extras))  # exits with status 2
     try:
         overrides = _parse_set(args.set)
         validated_n = _parse_range(args.validated_n)
@@ -242,6 +280,7 @@ def main(argv: list[str] | None = None) -> int:
             backend=args.backend,
             workers=args.workers,
             address=args.address,
+            env_threads=args.env_threads,
         )
         if args.resume and summary["start_iteration"] == summary["iteration"]:
             print(

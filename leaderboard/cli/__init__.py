@@ -1,7 +1,8 @@
 """``spin-leaderboard``: reproduce the paper's tables and figures, and score your own policy.
 
-One module per subcommand, each a :class:`~leaderboard.cli.base.SubCommand` (its flags and
-what it runs), registered in :data:`COMMANDS`; ``run`` is the default. The paper's studies:
+Each subcommand is a :class:`~leaderboard.cli.base.SubCommand` (its flags and what it runs),
+registered in :data:`COMMANDS`, in a module of its own (the paper's four sweeps, which share one
+study, together in :mod:`leaderboard.cli.paper`); ``run`` is the default. The paper's studies:
 ``run`` (Table 1), ``stress`` (Table 2), ``robustness`` (Figs 5–6), ``scaling`` (Fig 4,
 and ``--preset swarm``), ``tensor-bench`` (Fig 3) and ``diagnostics`` (Fig 2); beyond it:
 ``site`` (the web leaderboard), ``latency`` (controller cost), ``verify`` (a submission on
@@ -30,6 +31,7 @@ import sys  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+from leaderboard.argtypes import unrecognized  # noqa: E402
 from leaderboard.cli.ablation import Ablation  # noqa: E402
 from leaderboard.cli.base import (  # noqa: E402
     EXIT_CODES,
@@ -43,17 +45,15 @@ from leaderboard.cli.base import (  # noqa: E402
     sweep_config,
 )
 from leaderboard.cli.budget import Budget  # noqa: E402
-from leaderboard.cli.diagnostics import Diagnostics  # noqa: E402
 from leaderboard.cli.latency import Latency  # noqa: E402
-from leaderboard.cli.robustness import Robustness  # noqa: E402
-from leaderboard.cli.run import Run  # noqa: E402
+from leaderboard.cli.paper import Diagnostics, Robustness, Run, Stress  # noqa: E402
 from leaderboard.cli.scaling import Scaling  # noqa: E402
 from leaderboard.cli.site import Site  # noqa: E402
-from leaderboard.cli.stress import Stress  # noqa: E402
 from leaderboard.cli.tensor_bench import TensorBench  # noqa: E402
 from leaderboard.cli.verify import Verify  # noqa: E402
 from leaderboard.sandbox.confine import not_dumpable  # noqa: E402
 from leaderboard.sandbox.factories import is_third_party  # noqa: E402
+from spin_envs.config import unknown_name  # noqa: E402
 
 __all__ = [
     "COMMANDS",
@@ -154,9 +154,15 @@ def _policy_path(args: argparse.Namespace) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``spin-leaderboard`` and ``python -m leaderboard``; returns an :data:`EXIT_CODES` status."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    if argv and not argv[0].startswith("-") and argv[0] not in COMMANDS:  # no subcommand takes a positional
+        parser.error(unknown_name("subcommand", argv[0], list(COMMANDS)))
     if not argv or (argv[0] not in COMMANDS and argv[0] not in ("-h", "--help")):
         argv = ["run", *argv]
-    args = build_parser().parse_args(argv)
+    args, extras = parser.parse_known_args(argv)
+    if extras:
+        command_parser = COMMANDS[args.study].create(argparse.ArgumentParser(prog=parser.prog).add_subparsers())
+        command_parser.error(unrecognized(command_parser, extras))
     _policy_path(args)
     not_dumpable()  # the evaluator's records and envs: out of reach of every other process of its user
     return COMMANDS[args.study].execute(args, argv)
