@@ -12,7 +12,7 @@ from spin_envs.config import did_you_mean, unknown_name
 RUN_FLAGS = (
     "--help, --preset, --scenarios, --policies, --policy, --seeds, --first-seed, --n, --steps, --noise, --dropout, "
     "--coupling, --mapper, --mappo-checkpoints, --starts, --density, --arena-size, --workers, --backend, --address, "
-    "--episode-timeout, --out, --no-progress, --no-figures"
+    "--episode-timeout, --policy-memory, --policy-cpu, --out, --no-progress, --no-figures"
 )
 
 
