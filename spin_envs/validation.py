@@ -9,6 +9,7 @@ import math
 import os
 import sys
 import warnings
+from types import FrameType
 from typing import Any
 
 import numpy as np
@@ -96,7 +97,8 @@ def caller_stacklevel() -> int:
     Counted from the function that calls this one, however many frames of the package (views,
     wrappers) stand between it and the user's code.
     """
-    level, frame = 1, sys._getframe(1)
+    level = 1
+    frame: FrameType | None = sys._getframe(1)
     while frame is not None and frame.f_code.co_filename.startswith(_PACKAGE):
         frame, level = frame.f_back, level + 1
     return level

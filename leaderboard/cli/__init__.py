@@ -51,6 +51,7 @@ from leaderboard.cli.scaling import Scaling  # noqa: E402
 from leaderboard.cli.site import Site  # noqa: E402
 from leaderboard.cli.tensor_bench import TensorBench  # noqa: E402
 from leaderboard.cli.verify import Verify  # noqa: E402
+from leaderboard.sandbox.confine import not_dumpable  # noqa: E402
 from leaderboard.sandbox.factories import is_third_party  # noqa: E402
 from spin_envs.config import unknown_name  # noqa: E402
 
@@ -163,6 +164,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         command_parser = COMMANDS[args.study].create(argparse.ArgumentParser(prog=parser.prog).add_subparsers())
         command_parser.error(unrecognized(command_parser, extras))
     _policy_path(args)
+    not_dumpable()  # the evaluator's records and envs: out of reach of every other process of its user
     return COMMANDS[args.study].execute(args, argv)
 
 

@@ -39,7 +39,7 @@ from leaderboard.methods import TRAINER_METHOD, method_entry
 from leaderboard.reports.figures import method_colours
 from leaderboard.reports.table_files import write_study_tables
 from leaderboard.reports.tables import label as method_label
-from leaderboard.sandbox.factories import validate_policy_name
+from leaderboard.sandbox.factories import MAX_CHECKPOINT_BYTES, read_regular_file, validate_policy_name
 from leaderboard.stats import Interval, iqm_interval, versus
 from leaderboard.storage.manifest import write_manifest
 from leaderboard.storage.store import ResultStore
@@ -153,6 +153,10 @@ def snapshots_from_folder(folder: str | Path, label: str = "MAPPO") -> list[Snap
     out: list[Snapshot] = []
     seen: dict[tuple[str, int], Path] = {}
     for path in files:
+        try:
+            read_regular_file(path, MAX_CHECKPOINT_BYTES, "checkpoint")  # no FIFO, device or huge file
+        except (OSError, ValueError) as err:
+            raise ValueError(f"--runs {folder}: {err}") from None
         try:
             payload = load_checkpoint(path)
         except CheckpointError as err:
@@ -383,6 +387,7 @@ def run_budget(cfg: BudgetConfig, out: Path, argv: Sequence[str], options: RunOp
         progress=options.progress,
         desc="budget",
         episode_timeout=options.episode_timeout,
+        policy_limits=options.policy_limits,
     )
     errors = ResultStore(out / "errors.jsonl")
     when = time.strftime("%Y-%m-%dT%H:%M:%S%z")
@@ -397,7 +402,7 @@ def run_budget(cfg: BudgetConfig, out: Path, argv: Sequence[str], options: RunOp
     written = ["table.md", "table.csv"]
     if options.figures:
         written.append(budget_figure(result.records, out / "budget.png").name)
-    write_manifest(out, "budget", argv, wall_s=round(time.perf_counter() - start, 1))
+    write_manifest(out, "budget", argv, limits=options.policy_limits, wall_s=round(time.perf_counter() - start, 1))
     print(text)
     print(
         f"\n{len(result.records)} episodes ({result.reused} from an earlier run, {len(result.failures)} failed) in "
