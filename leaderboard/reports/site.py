@@ -9,6 +9,11 @@ headers ``<th data-sort>`` that sort when clicked), the IQM with its 95% interva
 of the folder, and links to its ``results.jsonl`` and CSVs, which are copied to
 ``SITE/data/<folder>/``.
 
+Each table shows the columns a visitor comes for (:func:`key_columns`: the method, the
+columns that tell its rows apart, the final metric, the IQM with its interval, a one-cell
+safety summary, verification's flag) at every width down to a phone's; the other columns are
+``class="extra"`` cells behind the table's "more columns" button.
+
 A folder says which study it holds in ``study.json`` (written by every subcommand; see
 :func:`leaderboard.storage.manifest.write_manifest`); an older folder is recognised by its figures.
 """
@@ -36,7 +41,7 @@ from leaderboard.storage.files import atomic_write_text
 from leaderboard.storage.manifest import MANIFEST, read_manifest
 from leaderboard.storage.store import ResultStore
 
-__all__ = ["STUDY_TITLES", "build_site", "detect_study"]
+__all__ = ["SAFETY_SUMMARY", "STUDY_TITLES", "build_site", "detect_study", "key_columns"]
 
 #: Section titles, in the order the sections appear.
 STUDY_TITLES: dict[str, str] = {
@@ -72,7 +77,23 @@ _FIGURE_STUDY = {
 }
 # Columns that identify a row rather than show a number (kept as row attributes), and their fallbacks.
 _IDENTITY = ("Scenario", "scenario", "method", "coupling", "variant", "label")
-_METHOD_COLUMNS = ("Method", "label", "method")
+_METHOD_COLUMNS = ("Method", "label", "method", "Variant")
+# The headline numbers of each study's table, shown at every width: the final metric (``mean``
+# in ablation and budget), the IQMs, verification's flag and verdicts, latency's and the tensor
+# bench's timings.
+_KEY_FIELDS = frozenset(
+    {"final_mean", "mean", "iqm", "flagged", "versus_full", "p50_ms", "p99_ms", "peak_memory_bytes"}
+    | {"mps_s_mean", "dense_s_mean", "speedup"}
+)
+# Columns that tell a table's rows apart, so shown at every width where they vary within it.
+_ROW_FIELDS = frozenset({"N", "n_agents", "σ", "r", "noise_sigma", "dropout_rate", "Frames", "Clique size"})
+#: Header of the derived safety cell: the smallest separation and the overlapping share.
+SAFETY_SUMMARY = "Safety"
+_EXTRA = ' class="extra"'
+_SAFETY_TITLE = (
+    "sep.: the smallest distance between two agents over the episodes (Min. sep.); "
+    "overlap: the share of agent-steps with a body overlapping another (Overlap frac.)"
+)
 _LINKED = (".jsonl", ".csv", ".md", ".json")
 
 
@@ -162,6 +183,39 @@ def _columns(rows: Sequence[Mapping[str, Any]]) -> tuple[str, list[str]]:
     return method, shown
 
 
+def key_columns(rows: Sequence[Mapping[str, Any]], shown: Sequence[str]) -> list[str]:
+    """Of a table's ``shown`` columns, those kept on screen at every width, in table order.
+
+    Args:
+        rows: The table's rows.
+        shown: Its columns after the method column (see :func:`_columns`).
+
+    Returns:
+        The headline columns (the final metric, every IQM, the flag, the timings), and the
+        columns that tell the rows apart where their values differ (N, σ, frames, ...); none
+        of them where the table has no headline column, since then nothing is worth hiding.
+    """
+    headline = [c for c in shown if c in _KEY_FIELDS or c.endswith("_iqm")]
+    if not headline:
+        return list(shown)
+    varying = {c for c in shown if c in _ROW_FIELDS and len({str(r.get(c)) for r in rows}) > 1}
+    return [c for c in shown if c in headline or c in varying]
+
+
+def _safety_cell(row: Mapping[str, Any]) -> str:
+    """The compact safety cell: the smallest separation and the overlapping share; sorts by the separation."""
+    low: Any = row.get("min_separation_min")
+    share: Any = row.get("overlap_fraction_mean")
+    if not _is_number(low) or not math.isfinite(low):
+        return '<td class="num" data-value=""></td>'
+    parts = [f"sep. {_fmt(low)}"]
+    if _is_number(share):
+        parts.append(f"overlap {share:.1%}")
+    # Each part is unbreakable: a narrow screen wraps the cell between them, never inside one.
+    text = " · ".join(f"<span>{html.escape(p)}</span>" for p in parts)
+    return f'<td class="num safety" data-value="{_raw(low)}">{text}</td>'
+
+
 def _headers(study: str, group: str) -> dict[str, str]:
     """The command line's header of each record field a table of ``study`` shows (its mean: ``<field>_mean``)."""
     headers = {field: header for field, header in SAFETY_COLUMNS.items() if field != "min_separation"}
@@ -194,43 +248,71 @@ def _header(column: str, keys: Sequence[str], headers: Mapping[str, str]) -> str
     return field.replace("_", " ")
 
 
-def _cell(row: Mapping[str, Any], column: str) -> str:
+def _cell(row: Mapping[str, Any], column: str, extra: bool) -> str:
+    """One ``<td>``; ``extra``: a column behind the table's "more columns" button."""
     value = row.get(column)
+    classes = ["num"] if _is_number(value) else []
+    classes += ["extra"] if extra else []
+    attrs = f' class="{" ".join(classes)}"' if classes else ""
     if value is None or value == "":
-        return '<td data-value=""></td>'
+        return f'<td{attrs} data-value=""></td>'
     if not _is_number(value):
-        return f'<td data-value="{html.escape(str(value))}">{html.escape(_fmt(value))}</td>'
-    text = _fmt(value)
+        return f'<td{attrs} data-value="{html.escape(str(value))}">{html.escape(_fmt(value))}</td>'
+    # The value, its ± σ and its interval are unbreakable pieces: a narrow screen stacks them.
+    parts = [_fmt(value)]
     stem = column.removesuffix("_mean")
     std = row.get(f"{stem}_std") if column.endswith("_mean") else row.get(f"{column} std")
     if _is_number(std):
-        text += f" ± {_fmt(std)}"
+        parts.append(f"± {_fmt(std)}")
     if column == "iqm" or column.endswith("_iqm"):
         low, high = row.get(f"{column}_ci_low"), row.get(f"{column}_ci_high")
         if _is_number(low) and _is_number(high):
-            text += f" [{_fmt(low)}, {_fmt(high)}]"
-    return f'<td class="num" data-value="{_raw(value)}">{html.escape(text)}</td>'
+            parts += [f"[{_fmt(low)},", f"{_fmt(high)}]"]
+    text = " ".join(f"<span>{html.escape(p)}</span>" for p in parts)
+    return f'<td{attrs} data-value="{_raw(value)}">{text}</td>'
 
 
 def _table(group: str, rows: Sequence[Mapping[str, Any]], headers: Mapping[str, str]) -> str:
     method, shown = _columns(rows)
+    key = set(key_columns(rows, shown))
     columns = [method, *shown]
     kinds = {
         c: "number" if all(_is_number(r.get(c)) for r in rows if r.get(c) is not None) else "text" for c in columns
     }
     keys = list(dict.fromkeys(k for r in rows for k in r))
+    # The safety summary follows the last IQM (or the final metric) where the rows carry safety metrics.
+    summary = any(_is_number(r.get("min_separation_min")) for r in rows)
+    anchor = next((c for c in reversed(columns) if c == "iqm" or c.endswith("_iqm")), "final_mean")
+    after = columns.index(anchor) + 1 if anchor in columns else len(columns)
+    layout: list[str | None] = [*columns[:after], None, *columns[after:]] if summary else list(columns)
+
+    def extra(c: str | None) -> bool:
+        return c is not None and c != method and c not in key
+
     head = "".join(
-        f'<th data-sort="{kinds[c]}" scope="col">{html.escape(_header(c, keys, headers))}</th>' for c in columns
+        f'<th data-sort="number" scope="col" title="{html.escape(_SAFETY_TITLE)}">{SAFETY_SUMMARY}</th>'
+        if c is None
+        else f'<th data-sort="{kinds[c]}" scope="col"{_EXTRA if extra(c) else ""}>'
+        f"{html.escape(_header(c, keys, headers))}</th>"
+        for c in layout
     )
     body = []
     for r in rows:
         classes = [c for c, on in (("paper", r.get("Source") == "paper"), ("flagged", r.get("flagged") is True)) if on]
         attrs = f' class="{" ".join(classes)}"' if classes else ""
         attrs += f' data-method="{html.escape(str(r.get(method, "")))}"'
-        body.append(f"<tr{attrs}>" + "".join(_cell(r, c) for c in columns) + "</tr>")
+        cells = "".join(_safety_cell(r) if c is None else _cell(r, c, extra(c)) for c in layout)
+        body.append(f"<tr{attrs}>{cells}</tr>")
+    hidden = sum(extra(c) for c in layout)
+    toggle = (
+        f'<button type="button" class="more" aria-expanded="false" data-count="{hidden}">'
+        f"more columns ({hidden})</button>"
+        if hidden
+        else ""
+    )
     return (
-        f'<div class="scroll"><table data-scenario="{html.escape(group)}">'
-        f"<thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table></div>"
+        f'<div class="table">{toggle}<div class="scroll"><table data-scenario="{html.escape(group)}">'
+        f"<thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table></div></div>"
     )
 
 
@@ -308,8 +390,10 @@ def _section(folder: Path, slug: str, site: Path, repeated: bool) -> _Section:
 
 _NOTE = (
     "Final: mean ± population std over seeds. IQM: interquartile mean over seeds (the mean of the middle half) "
-    "with its 95% stratified-bootstrap interval. Paper rows (shaded) are the SPIN paper's published numbers. "
-    "Click a column header to sort."
+    "with its 95% stratified-bootstrap interval. Safety: the smallest distance between two agents over the "
+    "episodes (sep., the Min. sep. column) and the share of agent-steps with a body overlapping another "
+    "(overlap, Overlap frac.). Paper rows (shaded) are the SPIN paper's published numbers. "
+    'Click a column header to sort; "more columns" shows the rest of a table.'
 )
 
 
@@ -348,6 +432,9 @@ def build_site(folders: Sequence[str | Path], out: str | Path) -> Path:
         '<meta name="viewport" content="width=device-width, initial-scale=1">'
         "<title>spin-bench leaderboard</title>"
         '<link rel="stylesheet" href="assets/leaderboard.css">'
+        # Without the script nothing could expand a table, so every column is shown.
+        "<noscript><style>.table .extra { display: table-cell !important; } button.more { display: none; }"
+        "</style></noscript>"
         '<script src="assets/leaderboard.js" defer></script></head><body>'
         "<header><h1>spin-bench leaderboard</h1>"
         f'<p class="meta">Built {when} by <code>spin-leaderboard site</code> from {len(paths)} result folder(s).</p>'

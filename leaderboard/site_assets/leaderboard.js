@@ -4,6 +4,9 @@
  * activated with Enter/Space): ascending first, then descending. Cells are compared by their
  * data-value attribute (the raw number, or the text); empty values always go last. Equal
  * keys keep their current order, so sorting by one column and then another nests them.
+ *
+ * Every <button class="more"> shows or hides the class="extra" columns of its table (its
+ * enclosing <div class="table"> gets or loses class "expanded").
  */
 (function () {
   "use strict";
@@ -54,7 +57,18 @@
     header.setAttribute("aria-sort", ascending ? "ascending" : "descending");
   }
 
+  function toggle(button) {
+    var expanded = button.closest(".table").classList.toggle("expanded");
+    button.setAttribute("aria-expanded", expanded ? "true" : "false");
+    button.textContent = expanded ? "fewer columns" : "more columns (" + button.getAttribute("data-count") + ")";
+  }
+
   function init() {
+    Array.prototype.forEach.call(document.querySelectorAll("button.more"), function (button) {
+      button.addEventListener("click", function () {
+        toggle(button);
+      });
+    });
     Array.prototype.forEach.call(document.querySelectorAll("th[data-sort]"), function (header) {
       header.tabIndex = 0;
       header.title = header.title || "sort by this column";

@@ -3,7 +3,8 @@
 The site is built from three small real result folders (Table 1 at the paper's horizon, so
 the paper's rows appear; a latency study; a verification), then loaded headless: no console
 error, no request leaves the disk, every method is in its scenario's table, headers sort,
-every image loads.
+every image loads. On a laptop's 1,400 px and a phone's 400 px the columns a visitor comes
+for are on screen without scrolling, and each table's "more columns" button shows the rest.
 """
 
 from __future__ import annotations
@@ -11,15 +12,15 @@ from __future__ import annotations
 import csv
 import json
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 import pytest
-from playwright.sync_api import Page, sync_playwright
+from playwright.sync_api import Browser, Page, sync_playwright
 
 from leaderboard.cli import main
-from leaderboard.reports.site import STUDY_TITLES, build_site, detect_study
+from leaderboard.reports.site import SAFETY_SUMMARY, STUDY_TITLES, build_site, detect_study
 from leaderboard.reports.tables import label
 from leaderboard.storage.store import ResultStore
 
@@ -37,6 +38,17 @@ CHROMIUM_ARGS = [
     "--disable-sync",
     "--no-first-run",
 ]
+#: The widths the page is read at: a laptop's and a phone's.
+VIEWPORTS: Mapping[str, dict[str, int]] = {
+    "laptop": {"width": 1400, "height": 900},
+    "phone": {"width": 400, "height": 800},
+}
+#: Per section, the headers of the columns a visitor comes for: on screen at every width.
+KEY_HEADERS: Mapping[str, tuple[str, ...]] = {
+    "run": ("Method", "Final", "IQM [95% CI]", SAFETY_SUMMARY),
+    "latency": ("Method", "p50 ms", "p99 ms"),
+    "verify": ("Method", "Public IQM", "Fresh IQM [95% CI]", "Flag"),
+}
 
 
 @pytest.fixture(scope="module")
@@ -64,20 +76,41 @@ def site(folders: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) -> 
 
 
 @pytest.fixture(scope="module")
-def page(site: Path) -> Iterator[tuple[Page, list[str], list[str]]]:
+def browser() -> Iterator[Browser]:
+    with sync_playwright() as pw:
+        launched = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        yield launched
+        launched.close()
+
+
+def _open(browser: Browser, site: Path, viewport: dict[str, int]) -> tuple[Page, list[str], list[str]]:
+    """A new tab on the site, with the console errors and the requests it records."""
     errors: list[str] = []
     requests: list[str] = []
-    with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        tab = browser.new_page(viewport={"width": 1280, "height": 900})
-        tab.on("console", lambda m: errors.append(m.text) if m.type in ("error", "warning") else None)
-        tab.on("pageerror", lambda e: errors.append(str(e)))
-        tab.on("requestfailed", lambda r: errors.append(f"failed: {r.url}"))
-        tab.on("request", lambda r: requests.append(r.url))
-        tab.goto((site / "index.html").as_uri())
-        tab.wait_for_load_state("load")
-        yield tab, errors, requests
-        browser.close()
+    tab = browser.new_page(viewport=viewport)
+    tab.on("console", lambda m: errors.append(m.text) if m.type in ("error", "warning") else None)
+    tab.on("pageerror", lambda e: errors.append(str(e)))
+    tab.on("requestfailed", lambda r: errors.append(f"failed: {r.url}"))
+    tab.on("request", lambda r: requests.append(r.url))
+    tab.goto((site / "index.html").as_uri())
+    tab.wait_for_load_state("load")
+    return tab, errors, requests
+
+
+@pytest.fixture(scope="module")
+def page(browser: Browser, site: Path) -> Iterator[tuple[Page, list[str], list[str]]]:
+    opened = _open(browser, site, dict(VIEWPORTS["laptop"]))
+    yield opened
+    opened[0].close()
+
+
+@pytest.fixture(params=list(VIEWPORTS))
+def screen(request: pytest.FixtureRequest, browser: Browser, site: Path) -> Iterator[tuple[Page, int, list[str]]]:
+    """The site freshly loaded at each width (a toggle clicked in one test stays out of the next)."""
+    viewport = dict(VIEWPORTS[request.param])
+    tab, errors, _ = _open(browser, site, viewport)
+    yield tab, viewport["width"], errors
+    tab.close()
 
 
 def _column(tab: Page, table: str, index: int) -> list[str]:
@@ -133,20 +166,21 @@ def test_the_run_tables_headers_are_the_command_lines(
         '#run table[data-scenario="tracking"] thead th', "hs => hs.map(h => h.textContent.trim())"
     )
     cli = [h.strip() for h in (folders["run"] / "table.md").read_text().splitlines()[0].strip("|").split("|")]
-    # The page names its scenario in the table's heading, and adds the mean of each episode's smallest separation.
-    assert [h for h in shown if h != "Min. sep. (mean)"] == [h for h in cli if h != "Scenario"]
+    # The page names its scenario in the table's heading, and adds the mean of each episode's smallest
+    # separation and a one-cell safety summary.
+    assert [h for h in shown if h not in ("Min. sep. (mean)", SAFETY_SUMMARY)] == [h for h in cli if h != "Scenario"]
 
 
-@pytest.mark.parametrize("header", ["Final", "Method"])
-def test_clicking_a_header_sorts_its_table(page: tuple[Page, list[str], list[str]], header: str) -> None:
-    tab, _, _ = page
-    table = '#run table[data-scenario="coverage"]'
+def _sorts_both_ways(tab: Page, table: str, header: str) -> None:
+    """Click ``header`` twice: ascending, then descending, empty cells last both times."""
     index = _header_index(tab, table, header)
-    numeric = header != "Method"
+    numeric = tab.locator(f"{table} thead th").nth(index).get_attribute("data-sort") == "number"
 
     def keys() -> list[Any]:
         values = _column(tab, table, index)
-        return [float(v) for v in values] if numeric else [v.lower() for v in values]
+        filled = [v for v in values if v != ""]
+        assert values == filled + [""] * (len(values) - len(filled)), values  # empty cells go last
+        return [float(v) for v in filled] if numeric else [v.lower() for v in filled]
 
     th = tab.locator(f"{table} thead th").nth(index)
     th.click()
@@ -155,6 +189,83 @@ def test_clicking_a_header_sorts_its_table(page: tuple[Page, list[str], list[str
     th.click()
     assert th.get_attribute("aria-sort") == "descending"
     assert keys() == sorted(keys(), reverse=True)
+
+
+@pytest.mark.parametrize("header", ["Final", "Method", "IQM [95% CI]", SAFETY_SUMMARY])
+def test_clicking_a_header_sorts_its_table(page: tuple[Page, list[str], list[str]], header: str) -> None:
+    tab, _, _ = page
+    _sorts_both_ways(tab, '#run table[data-scenario="coverage"]', header)
+
+
+def _headers(tab: Page, table: str) -> list[dict[str, Any]]:
+    """Each header cell of ``table``: its text, whether it is displayed, and its box's left and right edges."""
+    return tab.eval_on_selector_all(
+        f"{table} thead th",
+        """hs => hs.map(h => {
+            const box = h.getBoundingClientRect();
+            return {text: h.textContent.trim(), shown: box.width > 0, left: box.left, right: box.right};
+        })""",
+    )
+
+
+def test_the_key_columns_are_on_screen_without_scrolling(screen: tuple[Page, int, list[str]]) -> None:
+    tab, width, errors = screen
+    assert errors == []
+    assert tab.evaluate("document.documentElement.scrollWidth") <= width  # the page itself never scrolls sideways
+    tables = _tables(tab)
+    assert {section for section, _ in tables} == set(KEY_HEADERS)
+    for section, scenario in tables:
+        table = f'#{section} table[data-scenario="{scenario}"]'
+        headers = {h["text"]: h for h in _headers(tab, table)}
+        for text in KEY_HEADERS[section]:
+            cell = headers[text]
+            assert cell["shown"] and 0 <= cell["left"] and cell["right"] <= width, (table, width, cell)
+        # Collapsed, a table needs no scrolling of its own either.
+        overflow = tab.eval_on_selector(table, "t => t.parentElement.scrollWidth - t.parentElement.clientWidth")
+        assert overflow <= 0, (table, width, overflow)
+    font = tab.eval_on_selector("#run td", "td => parseFloat(getComputedStyle(td).fontSize)")
+    assert font >= 13  # readable on a phone without zooming
+
+
+def _tables(tab: Page) -> list[tuple[str, str]]:
+    """``(section, scenario)`` of every table on the page."""
+    return [
+        (section, scenario)
+        for section in KEY_HEADERS
+        for scenario in tab.eval_on_selector_all(f"#{section} table", "ts => ts.map(t => t.dataset.scenario)")
+    ]
+
+
+def test_more_columns_shows_the_rest_of_each_table(screen: tuple[Page, int, list[str]]) -> None:
+    tab, width, _ = screen
+    tables = _tables(tab)
+    assert len(tables) == 4  # Table 1's Tracking and Dispersion, latency's and verify's Tracking
+    for section, scenario in tables:
+        selector = f'#{section} table[data-scenario="{scenario}"]'
+        before = _headers(tab, selector)
+        hidden = [h["text"] for h in before if not h["shown"]]
+        assert hidden, selector
+        button = tab.locator(f'#{section} div.table:has(table[data-scenario="{scenario}"]) button.more')
+        assert button.get_attribute("aria-expanded") == "false"
+        assert button.inner_text().startswith(f"more columns ({len(hidden)})")
+        button.click()
+        after = _headers(tab, selector)
+        assert [h["text"] for h in after] == [h["text"] for h in before]
+        assert all(h["shown"] for h in after), (selector, width)
+        assert button.get_attribute("aria-expanded") == "true"
+        assert tab.evaluate("document.documentElement.scrollWidth") <= width  # a wide table scrolls in its own box
+        button.click()
+        assert [h["text"] for h in _headers(tab, selector) if not h["shown"]] == hidden
+
+
+def test_a_table_sorts_on_a_phone_and_by_a_column_behind_the_toggle(browser: Browser, site: Path) -> None:
+    tab, errors, _ = _open(browser, site, dict(VIEWPORTS["phone"]))
+    table = '#run table[data-scenario="tracking"]'
+    _sorts_both_ways(tab, table, "Final")
+    tab.locator("#run div.table").first.locator("button.more").click()
+    _sorts_both_ways(tab, table, "Path Len.")
+    assert errors == []
+    tab.close()
 
 
 def test_every_figure_loads_and_the_raw_results_are_linked(page: tuple[Page, list[str], list[str]], site: Path) -> None:
