@@ -192,8 +192,9 @@ def key_columns(rows: Sequence[Mapping[str, Any]], shown: Sequence[str]) -> list
 
     Returns:
         The headline columns (the final metric, every IQM, the flag, the timings), and the
-        columns that tell the rows apart where their values differ (N, σ, frames, ...); none
-        of them where the table has no headline column, since then nothing is worth hiding.
+        columns that tell the rows apart where their values differ (N, σ, frames, ...); every
+        column where the table has none of the headline ones (a table this page does not know
+        is shown whole rather than guessed at).
     """
     headline = [c for c in shown if c in _KEY_FIELDS or c.endswith("_iqm")]
     if not headline:

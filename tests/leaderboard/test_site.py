@@ -20,7 +20,7 @@ import pytest
 from playwright.sync_api import Browser, Page, sync_playwright
 
 from leaderboard.cli import main
-from leaderboard.reports.site import SAFETY_SUMMARY, STUDY_TITLES, build_site, detect_study
+from leaderboard.reports.site import SAFETY_SUMMARY, STUDY_TITLES, build_site, detect_study, key_columns
 from leaderboard.reports.tables import label
 from leaderboard.storage.store import ResultStore
 
@@ -266,6 +266,47 @@ def test_a_table_sorts_on_a_phone_and_by_a_column_behind_the_toggle(browser: Bro
     _sorts_both_ways(tab, table, "Path Len.")
     assert errors == []
     tab.close()
+
+
+def test_without_the_script_every_column_is_shown_and_no_button(browser: Browser, site: Path) -> None:
+    context = browser.new_context(java_script_enabled=False, viewport=dict(VIEWPORTS["laptop"]))
+    tab = context.new_page()
+    tab.goto((site / "index.html").as_uri())
+    headers = _headers(tab, '#run table[data-scenario="tracking"]')
+    assert len(headers) > len(KEY_HEADERS["run"]) and all(h["shown"] for h in headers)
+    assert not tab.locator("button.more").first.is_visible()
+    context.close()
+
+
+@pytest.mark.parametrize(
+    ("shown", "values", "key"),
+    [
+        # Robustness: σ tells the rows apart, r is the same in every row.
+        (
+            ["σ", "r", "Seeds", "final_mean", "iqm", "degradation_pct"],
+            {"σ": [0.0, 0.1], "r": [0.0, 0.0]},
+            ["σ", "final_mean", "iqm"],
+        ),
+        # The tensor bench: its timings and the clique size.
+        (
+            ["Clique size", "χ", "Draws", "mps_s_mean", "dense_s_mean", "speedup", "max_abs_diff"],
+            {"Clique size": [2, 3]},
+            ["Clique size", "mps_s_mean", "dense_s_mean", "speedup"],
+        ),
+        # Verification: both IQMs and the flag.
+        (
+            ["n_agents", "public_iqm", "fresh_iqm", "expected_low", "flagged", "side"],
+            {"n_agents": [10, 10]},
+            ["public_iqm", "fresh_iqm", "flagged"],
+        ),
+        # A table the page does not know is shown whole.
+        (["speed", "colour"], {}, ["speed", "colour"]),
+    ],
+    ids=["robustness", "tensor-bench", "verify", "unknown"],
+)
+def test_the_key_columns_of_each_study(shown: list[str], values: dict[str, list[Any]], key: list[str]) -> None:
+    rows = [{c: values.get(c, [1.0, 2.0])[i] for c in shown} for i in range(2)]
+    assert key_columns(rows, shown) == key
 
 
 def test_every_figure_loads_and_the_raw_results_are_linked(page: tuple[Page, list[str], list[str]], site: Path) -> None:
