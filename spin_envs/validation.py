@@ -8,8 +8,8 @@ from __future__ import annotations
 import math
 import os
 import sys
-import types
 import warnings
+from types import FrameType
 from typing import Any
 
 import numpy as np
@@ -98,7 +98,7 @@ def caller_stacklevel() -> int:
     wrappers) stand between it and the user's code.
     """
     level = 1
-    frame: types.FrameType | None = sys._getframe(1)
+    frame: FrameType | None = sys._getframe(1)
     while frame is not None and frame.f_code.co_filename.startswith(_PACKAGE):
         frame, level = frame.f_back, level + 1
     return level

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import spin_envs
 from leaderboard.evaluation.arena import default_arena_size
 from leaderboard.evaluation.scenarios import resolve
 from leaderboard.evaluation.starts import RecordedStart
+from leaderboard.sandbox.seeds import PUBLIC_KEY
 
 
 @dataclass(frozen=True)
@@ -20,7 +21,8 @@ class EpisodeSpec:
         scenario: A registered scenario name or id (``spin_envs.scenario_names()``).
         policy: A built-in name (``spin_policies.POLICIES``) or ``"module:factory"``.
         n_agents: Swarm size ``N``.
-        seed: Seeds the env's reset, its stress wrappers and the policy's ``reset``.
+        seed: Seeds the env's reset and its stress wrappers; the policy's ``reset`` gets a seed
+            derived from it (:func:`leaderboard.sandbox.seeds.policy_seed`).
         steps: Horizon ``T``.
         noise_sigma: Gaussian observation noise (0: none).
         dropout_rate: Coordinate dropout rate (0: none).
@@ -30,13 +32,15 @@ class EpisodeSpec:
         policy_options: Config overrides for a built-in policy, as sorted ``(name, value)``.
         env_options: Config overrides for the env, as sorted ``(name, value)``.
         start: A recorded start to replay (:mod:`leaderboard.evaluation.starts`) instead of the seeded
-            one; ``seed`` is then its trial index and still seeds the policy and the stress.
+            one; ``seed`` is then its trial index and still seeds the stress (and the policy's seed).
         arena_size: The arena side ``L`` (:mod:`leaderboard.evaluation.arena`); ``None``: the one in
             ``env_options``, else the scenario's default. Part of the key, always as a number.
         faults: Fault levels of the env (``spin_envs.FaultConfig`` fields), as sorted
             ``(name, level)`` with every level above 0; ``()``: none, the plain episode. Part
             of the key through ``variant`` (:func:`fault_label`), so that an episode without
             faults keeps the key it always had.
+        seed_key: The key of the policy's seed (:func:`leaderboard.sandbox.seeds.policy_seed`):
+            the public one, or ``verify``'s secret one. Not part of the key, never printed.
     """
 
     scenario: str
@@ -53,6 +57,7 @@ class EpisodeSpec:
     start: RecordedStart | None = None
     arena_size: float | None = None
     faults: tuple[tuple[str, float], ...] = ()
+    seed_key: bytes = field(default=PUBLIC_KEY, repr=False)
 
     def __post_init__(self) -> None:
         if self.faults:

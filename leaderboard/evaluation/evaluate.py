@@ -2,7 +2,9 @@
 
 An episode is a pure function of its :class:`EpisodeSpec`: the env is built and reset from
 the spec's seed (so every policy sees the same start, targets and observation noise), the
-policy is reset with the same seed, and the metrics (docs/leaderboard.md) are computed from the env's
+policy is reset with a seed derived from it and the policy's name
+(:func:`leaderboard.sandbox.seeds.policy_seed`: never the env's seed, which would let it rebuild
+the episode), and the metrics (docs/leaderboard.md) are computed from the env's
 ground truth (``env.unwrapped.positions`` / ``targets``), never from the possibly noisy
 observations the policy acted on.
 
@@ -60,13 +62,16 @@ from numpy.typing import NDArray
 import spin_envs
 from leaderboard.evaluation import metrics as M
 from leaderboard.evaluation import safety
+from leaderboard.evaluation.episode_metrics import DISTRIBUTION_TOL, step_entropy  # noqa: F401  (re-exported)
 from leaderboard.evaluation.episode_spec import EpisodeSpec
 from leaderboard.evaluation.records import RECORD_METRICS, record_problem  # re-exported: the evaluator's contract
 from leaderboard.evaluation.scenarios import resolve
 from leaderboard.evaluation.starts import RecordedStart
 from leaderboard.evaluation.survivors import fault_fields, survivor_series, whole_swarm
+from leaderboard.sandbox.confine import PolicyLimits
 from leaderboard.sandbox.factories import PolicyError, build_policy, check_actions, is_third_party, policy_fingerprint
-from leaderboard.sandbox.host import Deadline, RemotePolicy, host_for
+from leaderboard.sandbox.host import Deadline, PolicyHost, RemotePolicy, host_for
+from leaderboard.sandbox.seeds import PUBLIC_KEY, policy_seed
 from leaderboard.sandbox.view import EnvDescription
 from spin_envs.config import WorldConfig
 from spin_policies.topology import build_topology
@@ -111,31 +116,6 @@ class Rollout:
     alive: NDArray[np.bool_] | None = field(default=None, repr=False)
 
 
-def _step_entropy(policy: Any, actions: NDArray[np.float64], who: str) -> float:
-    """Mean over agents of the entropy of the behaviour distribution, else of the normalised action.
-
-    A policy that offers ``behaviour_entropy()`` (``(N,)`` nats, e.g. CBBA's over thousands of
-    slots) is asked that instead, so that no ``(N, K)`` distribution is built.
-    """
-    entropy = getattr(policy, "behaviour_entropy", None)
-    values = entropy() if callable(entropy) else None
-    if values is not None:
-        values = np.asarray(values, dtype=np.float64)
-        if values.shape != (actions.shape[0],) or not np.all(np.isfinite(values)) or values.min() < 0:
-            raise PolicyError(f"policy {who!r}: behaviour_entropy() must return N finite values >= 0")
-        return float(values.mean())
-    getter = getattr(policy, "behaviour_distribution", None)
-    dist = getter() if callable(getter) else None
-    if dist is None:
-        return M.policy_entropy(M.action_as_distribution(actions))
-    dist = np.asarray(dist, dtype=np.float64)
-    if dist.ndim != 2 or dist.shape[0] != actions.shape[0] or not np.all(np.isfinite(dist)) or dist.min() < 0:
-        raise PolicyError(
-            f"policy {who!r}: behaviour_distribution() must return finite non-negative (N, K) rows, got shape {dist.shape}"
-        )
-    return M.policy_entropy(dist)
-
-
 def rollout(
     env: Any,
     policy: Any,
@@ -143,17 +123,20 @@ def rollout(
     steps: int | None = None,
     who: str = "policy",
     options: Mapping[str, Any] | None = None,
+    seed_key: bytes = PUBLIC_KEY,
 ) -> Rollout:
     """Roll ``policy`` through ``env`` for one episode and record the ground truth.
 
     Args:
         env: A spin_envs parallel env (possibly stress-wrapped).
         policy: Anything with ``reset(seed)`` and ``act(obs_dict) -> action dict``.
-        seed: Seeds ``env.reset`` and ``policy.reset``.
+        seed: Seeds ``env.reset``; ``policy.reset`` gets ``policy_seed(seed, who, seed_key)``
+            (:mod:`leaderboard.sandbox.seeds`), so that it cannot rebuild the episode.
         steps: Steps to take (default: the env's horizon).
         who: The policy's name, for error messages.
         options: ``env.reset`` options (a recorded start: ``positions``, ``velocities``,
             ``target_path``); ``None`` for the seeded start.
+        seed_key: The key of the policy's seed (``verify`` uses a secret one).
 
     Raises:
         PolicyError: if the policy returns actions outside the action space.
@@ -161,7 +144,7 @@ def rollout(
     base = env.unwrapped
     horizon = base.max_cycles if steps is None else int(steps)
     obs, _ = env.reset(seed=seed, options=None if options is None else dict(options))
-    policy.reset(seed)
+    policy.reset(policy_seed(seed, who, seed_key))
     agents = list(base.possible_agents)
     positions, targets = [base.positions], [base.targets]
     entropies, act_s, env_s = np.zeros(horizon), np.zeros(horizon), np.zeros(horizon)
@@ -175,7 +158,7 @@ def rollout(
         t1, c1 = time.perf_counter(), time.process_time()
         act_cpu[t] = c1 - c0
         array = check_actions(actions, agents, who)
-        entropies[t] = _step_entropy(policy, array, who)
+        entropies[t] = step_entropy(policy, array, who)
         c2, t2 = time.process_time(), time.perf_counter()
         obs, _, _, truncations, _ = env.step(actions)
         env_s[t], act_s[t] = time.perf_counter() - t2, t1 - t0
@@ -297,9 +280,11 @@ def _episode(
     steps: int,
     who: str,
     recorded: RecordedStart | None = None,
+    seed_key: bytes = PUBLIC_KEY,
 ) -> dict[str, Any]:
     start = time.perf_counter()
-    run = rollout(env, policy, seed, steps, who, None if recorded is None else recorded.reset_options(steps))
+    options = None if recorded is None else recorded.reset_options(steps)
+    run = rollout(env, policy, seed, steps, who, options, seed_key)
     base, cfg = env.unwrapped, env.unwrapped.config
     record = dict(spec_fields)
     record["arena_size"] = float(cfg.arena_size)
@@ -313,7 +298,7 @@ def _episode(
     return record
 
 
-def run_episode(spec: EpisodeSpec, timeout: float | None = None) -> dict[str, Any]:
+def run_episode(spec: EpisodeSpec, timeout: float | None = None, limits: PolicyLimits | None = None) -> dict[str, Any]:
     """One episode as a pure function of its spec (the unit of work of every sweep).
 
     A built-in policy is built here from the env's observation-only view; a third-party one
@@ -323,22 +308,25 @@ def run_episode(spec: EpisodeSpec, timeout: float | None = None) -> dict[str, An
     Args:
         spec: The episode.
         timeout: Seconds the third-party policy's part of the episode (import included) may take.
+        limits: The limits of a third-party policy's process (default: :class:`PolicyLimits`).
 
     Raises:
         PolicyError: if the policy cannot be built, misbehaves, or runs out of time.
     """
     deadline = Deadline.after(timeout)
-    host = host_for(spec.policy, deadline) if is_third_party(spec.policy) else None
+    host = host_for(spec.policy, deadline, limits) if is_third_party(spec.policy) else None
     env = spec.make_env()
     try:
         if host is not None:
             policy: Any = RemotePolicy(host, EnvDescription.of(env), deadline)
-            fingerprint = host.fingerprint
         else:
-            policy = build_policy(spec.policy, env, dict(spec.policy_options))
+            # First: it refuses a checkpoint that is no regular file before anything loads it.
             fingerprint = policy_fingerprint(spec.policy, spec.scenario, dict(spec.policy_options))
-        record = _episode(env, policy, spec.key_fields(), spec.seed, spec.steps, spec.policy, spec.start)
-        record["fingerprint"] = fingerprint
+            policy = build_policy(spec.policy, env, dict(spec.policy_options))
+        fields = spec.key_fields()
+        record = _episode(env, policy, fields, spec.seed, spec.steps, spec.policy, spec.start, spec.seed_key)
+        # Read after the episode: it covers the local modules the policy imported while playing it.
+        record["fingerprint"] = host.fingerprint if host is not None else fingerprint
         return record
     finally:
         env.close()
@@ -354,6 +342,7 @@ def evaluate(
     noise_sigma: float = 0.0,
     dropout_rate: float = 0.0,
     name: str | None = None,
+    sandbox: bool = False,
     **policy_options: Any,
 ) -> list[dict[str, Any]]:
     """Score a policy on the given seeds; one record per episode (see the module docstring).
@@ -370,15 +359,30 @@ def evaluate(
         noise_sigma: Observation noise when ``env`` is a name.
         dropout_rate: Coordinate dropout when ``env`` is a name.
         name: The ``policy`` field of the records (default: derived from ``policy``).
+        sandbox: Run a factory in a sandboxed process of its own, as a ``"module:factory"``
+            is (:mod:`leaderboard.sandbox.host`). Otherwise a factory or a policy object runs
+            in this process, with access to everything in it: trusted code only.
         **policy_options: Config overrides for a built-in policy (``coupling="interference"``).
+
+    Raises:
+        ValueError: if ``sandbox`` is asked for a policy object (it lives in this process already).
     """
     if isinstance(env, str):
         env = EpisodeSpec(env, "-", n_agents, 0, steps, noise_sigma, dropout_rate).make_env()
     base = env.unwrapped
     horizon = int(base.max_cycles)
+    own: PolicyHost | None = None
     if isinstance(policy, str) and is_third_party(policy):
         who = name or policy
         policy = RemotePolicy(host_for(policy, Deadline.after(None)), EnvDescription.of(env), Deadline.after(None))
+    elif sandbox and not isinstance(policy, str):
+        if hasattr(policy, "act"):
+            raise ValueError(f"sandbox=True is invalid for the policy object {policy!r}: expected a factory")
+        who = name or str(getattr(policy, "__qualname__", "factory"))
+        own = PolicyHost(who, factory=policy)
+        forever = Deadline.after(None)
+        own.handshake(forever)
+        policy = RemotePolicy(own, EnvDescription.of(env), forever)
     elif isinstance(policy, str) or callable(policy) and not hasattr(policy, "act"):
         who = name or (policy if isinstance(policy, str) else str(getattr(policy, "__qualname__", "factory")))
         policy = build_policy(policy, env, policy_options)
@@ -397,7 +401,11 @@ def evaluate(
         "variant": None,
         "starts": None,
     }
-    return [_episode(env, policy, {**fields, "seed": int(s)}, int(s), horizon, who) for s in seeds]
+    try:
+        return [_episode(env, policy, {**fields, "seed": int(s)}, int(s), horizon, who) for s in seeds]
+    finally:
+        if own is not None:
+            own.close()
 
 
 def _stress_of(env: Any) -> tuple[float, float]:

@@ -9,6 +9,11 @@ headers ``<th data-sort>`` that sort when clicked), the IQM with its 95% interva
 of the folder, and links to its ``results.jsonl`` and CSVs, which are copied to
 ``SITE/data/<folder>/``.
 
+Each table shows the columns a visitor comes for (:func:`~leaderboard.reports.site_tables.key_columns`: the method, the
+columns that tell its rows apart, the final metric, the IQM with its interval, a one-cell
+safety summary, verification's flag) at every width down to a phone's; the other columns are
+``class="extra"`` cells behind the table's "more columns" button.
+
 A folder says which study it holds in ``study.json`` (written by every subcommand; see
 :func:`leaderboard.storage.manifest.write_manifest`); an older folder is recognised by its figures.
 """
@@ -18,23 +23,20 @@ from __future__ import annotations
 import csv
 import datetime
 import html
-import math
-import shutil
+import stat
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from leaderboard.evaluation.safety import SAFETY_COLUMNS
-from leaderboard.evaluation.scenarios import ordered_scenarios, scenario_label, stress_columns
 from leaderboard.reports import tables
-from leaderboard.storage.files import atomic_write_text
+from leaderboard.reports.site_tables import tables_html
+from leaderboard.sandbox.factories import read_regular_file
+from leaderboard.storage.files import atomic_write_bytes, atomic_write_text
 from leaderboard.storage.manifest import MANIFEST, read_manifest
-from leaderboard.storage.store import ResultStore
+from leaderboard.storage.store import ResultStore, current_records
 
 __all__ = ["STUDY_TITLES", "build_site", "detect_study"]
 
@@ -61,12 +63,9 @@ _SWEEP_TABLES = {
     "tensor-bench": lambda records: tables.tensor_table(records)[1],
 }
 # Studies whose own table.csv is their table (their rows are not one of the sweep tables).
-_CSV_TABLES = {
+_CSV_TABLES = {name: "table.csv" for name in ("ablation", "budget", "faults")} | {
     "latency": "latency.csv",
     "verify": "verify.csv",
-    "ablation": "table.csv",
-    "budget": "table.csv",
-    "faults": "table.csv",
 }
 # Figures that identify the study of a folder without a manifest.
 _FIGURE_STUDY = {
@@ -77,10 +76,9 @@ _FIGURE_STUDY = {
     "tensor_bench.png": "tensor-bench",
     "diagnostics_": "diagnostics",
 }
-# Columns that identify a row rather than show a number (kept as row attributes), and their fallbacks.
-_IDENTITY = ("Scenario", "scenario", "method", "coupling", "variant", "label")
-_METHOD_COLUMNS = ("Method", "label", "method")
 _LINKED = (".jsonl", ".csv", ".md", ".json")
+#: The largest file of a results folder the site copies.
+MAX_PUBLISHED_BYTES = 1 << 30
 
 
 def detect_study(folder: str | Path) -> str:
@@ -126,142 +124,22 @@ def _rows(study: str, folder: Path) -> tuple[list[dict[str, Any]], list[dict[str
         return (_read_csv(path) if path.is_file() else []), []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # a corrupt line is the sweep's to report
-        records = ResultStore(folder / "results.jsonl").load(strict=False).records
+        records = current_records(ResultStore(folder / "results.jsonl").load(strict=False).records)
     return (_SWEEP_TABLES[study](records) if records else []), records
 
 
-def _fmt(value: Any) -> str:
-    if isinstance(value, bool):
-        return "yes" if value else ""
-    if isinstance(value, float):
-        if not math.isfinite(value):
-            return str(value)
-        if abs(value) >= 1000:
-            return f"{value:,.0f}"
-        return f"{value:.3f}" if abs(value) >= 0.01 or value == 0 else f"{value:.3g}"
-    return "" if value is None else str(value)
+def _publishable(folder: Path) -> list[Path]:
+    """The folder's own result files: regular files, not symlinks, with a linked suffix or ``.png``.
 
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-
-
-def _raw(value: Any) -> str:
-    """The ``data-value`` of a number: its full-precision Python repr."""
-    return repr(int(value)) if isinstance(value, (int, np.integer)) else repr(float(value))
-
-
-def _columns(rows: Sequence[Mapping[str, Any]]) -> tuple[str, list[str]]:
-    """The method column and the shown columns, in the rows' order."""
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    method = next((c for c in _METHOD_COLUMNS if c in keys), keys[0])
-    hidden = set(_IDENTITY) | {method}
-    shown = [
-        k
-        for k in keys
-        if k not in hidden
-        and not k.endswith(("_std", " std", "_ci_low", "_ci_high"))
-        and any(r.get(k) is not None for r in rows)
-    ]
-    if "iqm" in shown and "final_mean" in shown:  # the two summaries of the task metric side by side
-        shown.remove("iqm")
-        shown.insert(shown.index("final_mean") + 1, "iqm")
-    return method, shown
-
-
-def _headers(study: str, group: str) -> dict[str, str]:
-    """The command line's header of each record field a table of ``study`` shows (its mean: ``<field>_mean``)."""
-    headers = {field: header for field, header in SAFETY_COLUMNS.items() if field != "min_separation"}
-    headers |= {"label": "Method", "method": "Method", "n_agents": "N", "flagged": "Flag"}
-    if study == "latency":  # the CSV's memory columns are bytes, the table's KiB: only the times share a name
-        headers |= {"p50_ms": "p50 ms", "p99_ms": "p99 ms", "p50_cpu_ms": "p50 CPU ms"}
-    if study == "run":
-        headers.update(tables.TABLE1_HEADERS)
-    elif study == "stress":
-        try:
-            headers.update((c.field, c.header) for c in stress_columns(group))
-        except ValueError:
-            pass  # a scenario not registered here keeps the field names
-    return headers
-
-
-def _header(column: str, keys: Sequence[str], headers: Mapping[str, str]) -> str:
-    if column == "iqm" or column.endswith("_iqm"):
-        interval = " [95% CI]" if f"{column}_ci_low" in keys else ""
-        text = f"{column[: -len('iqm')].replace('_', ' ')}IQM{interval}".strip()
-        return text[0].upper() + text[1:]  # "Fresh IQM [95% CI]", as verify's table
-    field = column.removesuffix("_mean")
-    if field in headers:
-        return headers[field]
-    # The tables' Min. sep. is the smallest separation over the episodes; the page also shows their mean.
-    if column == "min_separation_min":
-        return SAFETY_COLUMNS["min_separation"]
-    if column == "min_separation_mean":
-        return f"{SAFETY_COLUMNS['min_separation']} (mean)"
-    return field.replace("_", " ")
-
-
-def _cell(row: Mapping[str, Any], column: str) -> str:
-    value = row.get(column)
-    if value is None or value == "":
-        return '<td data-value=""></td>'
-    if not _is_number(value):
-        return f'<td data-value="{html.escape(str(value))}">{html.escape(_fmt(value))}</td>'
-    text = _fmt(value)
-    stem = column.removesuffix("_mean")
-    std = row.get(f"{stem}_std") if column.endswith("_mean") else row.get(f"{column} std")
-    if _is_number(std):
-        text += f" ± {_fmt(std)}"
-    if column == "iqm" or column.endswith("_iqm"):
-        low, high = row.get(f"{column}_ci_low"), row.get(f"{column}_ci_high")
-        if _is_number(low) and _is_number(high):
-            text += f" [{_fmt(low)}, {_fmt(high)}]"
-    return f'<td class="num" data-value="{_raw(value)}">{html.escape(text)}</td>'
-
-
-def _table(group: str, rows: Sequence[Mapping[str, Any]], headers: Mapping[str, str]) -> str:
-    method, shown = _columns(rows)
-    columns = [method, *shown]
-    kinds = {
-        c: "number" if all(_is_number(r.get(c)) for r in rows if r.get(c) is not None) else "text" for c in columns
-    }
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    head = "".join(
-        f'<th data-sort="{kinds[c]}" scope="col">{html.escape(_header(c, keys, headers))}</th>' for c in columns
-    )
-    body = []
-    for r in rows:
-        classes = [c for c, on in (("paper", r.get("Source") == "paper"), ("flagged", r.get("flagged") is True)) if on]
-        attrs = f' class="{" ".join(classes)}"' if classes else ""
-        attrs += f' data-method="{html.escape(str(r.get(method, "")))}"'
-        body.append(f"<tr{attrs}>" + "".join(_cell(r, c) for c in columns) + "</tr>")
-    return (
-        f'<div class="scroll"><table data-scenario="{html.escape(group)}">'
-        f"<thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table></div>"
-    )
-
-
-def _group_title(study: str, group: str) -> str:
-    if study == "tensor-bench":
-        return f"clique state: {group}"
-    try:
-        return scenario_label(group)
-    except ValueError:
-        return group
-
-
-def _tables(study: str, rows: Sequence[Mapping[str, Any]]) -> str:
-    key = "State" if study == "tensor-bench" else "scenario"
-    groups = tables.group_records(rows, lambda r: str(r.get(key, "")))
-    names = list(groups)
-    if study != "tensor-bench":
-        try:
-            names = ordered_scenarios(names)
-        except ValueError:
-            pass  # a folder from a scenario not registered here keeps its own order
-    return "".join(
-        f"<h3>{html.escape(_group_title(study, g))}</h3>{_table(g, groups[g], _headers(study, g))}" for g in names
-    )
+    ``lstat`` decides, so a symlink (to ``/etc/passwd``, to a file of another folder) is never
+    followed, and only the folder's direct entries are listed: nothing outside it is copied.
+    """
+    found = []
+    for p in folder.iterdir():
+        info = p.lstat()
+        if stat.S_ISREG(info.st_mode) and p.suffix in (*_LINKED, ".png") and info.st_size <= MAX_PUBLISHED_BYTES:
+            found.append(p)
+    return sorted(found)
 
 
 @dataclass(frozen=True)
@@ -282,9 +160,9 @@ def _section(folder: Path, slug: str, site: Path, repeated: bool) -> _Section:
     rows, records = _rows(study, folder)
     data = site / "data" / slug
     data.mkdir(parents=True, exist_ok=True)
-    files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix in (*_LINKED, ".png"))
+    files = _publishable(folder)
     for p in files:
-        shutil.copy2(p, data / p.name)
+        atomic_write_bytes(data / p.name, read_regular_file(p, MAX_PUBLISHED_BYTES, "site file"))
     links = " · ".join(
         f'<a href="data/{slug}/{html.escape(p.name)}">{html.escape(p.name)}</a>' for p in files if p.suffix in _LINKED
     )
@@ -306,7 +184,7 @@ def _section(folder: Path, slug: str, site: Path, repeated: bool) -> _Section:
     body = (
         f'<section id="{slug}"><h2>{html.escape(_title(study, slug, repeated))}</h2>'
         f'<p class="meta">{" · ".join(meta)}</p><p class="meta">files: {links}</p>'
-        + (_tables(study, rows) if rows else '<p class="note">no table: the folder holds no result</p>')
+        + (tables_html(study, rows) if rows else '<p class="note">no table: the folder holds no result</p>')
         + (f'<div class="figures">{figures}</div>' if figures else "")
         + "</section>"
     )
@@ -315,8 +193,10 @@ def _section(folder: Path, slug: str, site: Path, repeated: bool) -> _Section:
 
 _NOTE = (
     "Final: mean ± population std over seeds. IQM: interquartile mean over seeds (the mean of the middle half) "
-    "with its 95% stratified-bootstrap interval. Paper rows (shaded) are the SPIN paper's published numbers. "
-    "Click a column header to sort."
+    "with its 95% stratified-bootstrap interval. Safety: the smallest distance between two agents over the "
+    "episodes (sep., the Min. sep. column) and the share of agent-steps with a body overlapping another "
+    "(overlap, Overlap frac.). Paper rows (shaded) are the SPIN paper's published numbers. "
+    'Click a column header to sort; "more columns" shows the rest of a table.'
 )
 
 
@@ -355,6 +235,9 @@ def build_site(folders: Sequence[str | Path], out: str | Path) -> Path:
         '<meta name="viewport" content="width=device-width, initial-scale=1">'
         "<title>spin-bench leaderboard</title>"
         '<link rel="stylesheet" href="assets/leaderboard.css">'
+        # Without the script nothing could expand a table, so every column is shown.
+        "<noscript><style>.table .extra { display: table-cell !important; } button.more { display: none; }"
+        "</style></noscript>"
         '<script src="assets/leaderboard.js" defer></script></head><body>'
         "<header><h1>spin-bench leaderboard</h1>"
         f'<p class="meta">Built {when} by <code>spin-leaderboard site</code> from {len(paths)} result folder(s).</p>'

@@ -21,16 +21,19 @@ from __future__ import annotations
 import atexit
 import ctypes
 import gc
+import glob
 import json
 import math
 import multiprocessing
 import multiprocessing.util  # noqa: F401  (its exit hook must be registered before ours)
 import os
+import shutil
 import signal
 import sys
+import tempfile
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
@@ -38,13 +41,33 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from leaderboard.sandbox.factories import PolicyError, check_actions, check_protocol, load_factory, module_fingerprint
+from leaderboard.sandbox.confine import PolicyLimits, confine, cpu_seconds_used, kill_tree
+from leaderboard.sandbox.factories import (
+    PolicyError,
+    check_actions,
+    check_protocol,
+    load_factory,
+    local_modules,
+    module_fingerprint,
+)
 from leaderboard.sandbox.view import EnvDescription, PolicyEnvView
+from leaderboard.sandbox.wire import MAX_REPLY_BYTES, pack, unpack
 
-__all__ = ["Deadline", "PolicyHost", "PolicyTimeout", "RemotePolicy", "die_with_parent", "host_for", "pack", "unpack"]
+__all__ = [
+    "Deadline",
+    "PolicyHost",
+    "PolicyTimeout",
+    "RemotePolicy",
+    "close_hosts",
+    "die_with_parent",
+    "host_for",
+    "pack",
+    "remove_scratch",
+    "unpack",
+]
 
-#: The largest reply accepted from a policy's process (an (N, 5) float64 array is 40·N bytes).
-MAX_REPLY_BYTES = 1 << 26
+#: Scratch folders are ``$TMPDIR/spin-policy-<pid of the process that started the host>-XXXX``.
+SCRATCH_PREFIX = "spin-policy-"
 _PR_SET_PDEATHSIG = 1
 
 
@@ -107,52 +130,21 @@ def mp_context() -> Any:  # a ForkContext or a SpawnContext
     return multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
 
 
-# ----------------------------------------------------------------------------- the wire
-
-
-def pack(header: Mapping[str, Any], arrays: Mapping[str, NDArray[Any]] | None = None) -> bytes:
-    """A reply: 4-byte header length, a JSON header, then each array's float64 bytes."""
-    chunks, metas = [], []
-    for name, array in (arrays or {}).items():
-        data = np.ascontiguousarray(array, dtype="<f8")
-        metas.append([name, list(data.shape)])
-        chunks.append(data.tobytes())
-    head = json.dumps({**header, "arrays": metas}).encode()
-    return len(head).to_bytes(4, "little") + head + b"".join(chunks)
-
-
-def unpack(data: bytes) -> tuple[dict[str, Any], dict[str, NDArray[np.float64]]]:
-    """Parse a :func:`pack`-ed reply, checking every length.
-
-    Raises:
-        ValueError: if the bytes are not a well-formed reply.
-    """
-    size = int.from_bytes(data[:4], "little")
-    header = json.loads(data[4 : 4 + size].decode("utf-8"))
-    if not isinstance(header, dict) or not isinstance(header.get("arrays"), list):
-        raise ValueError("the header is not a JSON object with an 'arrays' list")
-    arrays, offset = {}, 4 + size
-    for meta in header.pop("arrays"):
-        name, shape = meta
-        if not isinstance(name, str) or not all(isinstance(d, int) and 0 <= d < 2**31 for d in shape):
-            raise ValueError(f"bad array entry {meta!r}")
-        nbytes = 8 * math.prod(shape)
-        if offset + nbytes > len(data):
-            raise ValueError("the arrays are shorter than their header says")
-        arrays[name] = np.frombuffer(data, "<f8", math.prod(shape), offset).reshape(shape).copy()
-        offset += nbytes
-    if offset != len(data):
-        raise ValueError("trailing bytes after the arrays")
-    return header, arrays
-
-
 def _describe(err: BaseException) -> str:
     text = str(err)
     return f"{type(err).__name__}: {text}" if text else type(err).__name__
 
 
-def _host_main(conn: Connection, name: str, parent_pid: int, path: list[str]) -> None:
-    """The policy's process: import, then answer build / reset / act until told to stop."""
+def _host_main(
+    conn: Connection,
+    name: str,
+    parent_pid: int,
+    path: list[str],
+    limits: PolicyLimits,
+    scratch: str,
+    given: Callable[[Any], Any] | None = None,
+) -> None:
+    """The policy's process: confine, import, then answer build / reset / act until told to stop."""
     die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the evaluator's to handle
     sys.path[:] = path
@@ -164,19 +156,47 @@ def _host_main(conn: Connection, name: str, parent_pid: int, path: list[str]) ->
         except (OSError, ValueError):  # the evaluator is gone
             os._exit(0)
 
-    before = set(sys.modules)
     try:
-        factory = load_factory(name)
-        fingerprint = module_fingerprint(name.partition(":")[0], set(sys.modules) - before)
+        status = confine(limits, scratch, {conn.fileno()})
+    except (OSError, ValueError) as err:
+        send(pack({"error": f"cannot start the sandbox of policy {name!r}: {_describe(err)}"}))
+        os._exit(0)
+    # The streams may have wrapped a descriptor that confine() closed (a caller's capture file).
+    sys.stdout, sys.stderr = (open(fd, "w", buffering=1, errors="backslashreplace", closefd=False) for fd in (1, 2))
+    before = set(sys.modules)
+    module = name.partition(":")[0] if given is None else str(getattr(given, "__module__", "__main__"))
+    try:
+        factory = load_factory(name) if given is None else given
+        imported = set(sys.modules) - before
+        fingerprint = module_fingerprint(module, imported)
     except PolicyError as err:
-        send(pack({"error": str(err)}))
+        memory = isinstance(err.__cause__, MemoryError)
+        send(pack({"error": f"policy {name!r} {limits.memory_message()} at import" if memory else str(err)}))
+        os._exit(0)
+    except MemoryError:
+        send(pack({"error": f"policy {name!r} {limits.memory_message()} at import"}))
         os._exit(0)
     except BaseException as err:  # SystemExit, KeyboardInterrupt at import
         send(pack({"error": f"cannot import the module of policy {name!r}: {_describe(err)}"}))
         os._exit(0)
-    send(pack({"fingerprint": fingerprint}))
+    send(pack({"fingerprint": fingerprint, "landlock_abi": status.abi, "missing": list(status.missing)}))
     policy: Any = None
     agents: tuple[str, ...] = ()
+    seen = len(sys.modules)
+
+    def refreshed() -> dict[str, str]:
+        """The fingerprint again, if the last request imported a local module (the factory's or act's own)."""
+        nonlocal seen, fingerprint
+        if len(sys.modules) == seen:  # the common case, in a step's time: nothing imported
+            return {}
+        seen = len(sys.modules)
+        late = local_modules(set(sys.modules) - before - imported)
+        if not late:
+            return {}
+        imported.update(late)
+        fingerprint = module_fingerprint(module, imported)
+        return {"fingerprint": fingerprint}
+
     while True:
         try:
             op, payload = conn.recv()
@@ -192,10 +212,10 @@ def _host_main(conn: Connection, name: str, parent_pid: int, path: list[str]) ->
                 except Exception as err:
                     raise PolicyError(f"policy factory {name!r} failed: {_describe(err)}") from None
                 policy, agents = check_protocol(policy, name), payload.agents
-                send(pack({"ok": True}))
+                send(pack({"ok": True, **refreshed()}))
             elif op == "reset":
                 policy.reset(payload)
-                send(pack({"ok": True}))
+                send(pack({"ok": True, **refreshed()}))
             elif op == "act":
                 observations = dict(zip(agents, payload, strict=True))
                 actions = check_actions(policy.act(observations), agents, name)
@@ -207,9 +227,12 @@ def _host_main(conn: Connection, name: str, parent_pid: int, path: list[str]) ->
                         arrays["distribution"] = np.asarray(dist, dtype=np.float64)
                     except (TypeError, ValueError) as err:
                         raise PolicyError(f"policy {name!r}: behaviour_distribution() is not numeric ({err})") from None
-                send(pack({"ok": True}, arrays))
+                send(pack({"ok": True, **refreshed()}, arrays))
         except PolicyError as err:
-            send(pack({"error": str(err)}))
+            memory = isinstance(err.__cause__, MemoryError) or "MemoryError" in str(err)
+            send(pack({"error": f"policy {name!r} {limits.memory_message()} in {op}()" if memory else str(err)}))
+        except MemoryError:
+            send(pack({"error": f"policy {name!r} {limits.memory_message()} in {op}()"}))
         except BaseException as err:  # anything the policy raises, SystemExit included
             send(pack({"error": f"policy {name!r} raised {_describe(err)} in {op}()"}))
 
@@ -218,17 +241,30 @@ class PolicyHost:
     """The client end of a third-party policy's process (see the module docstring).
 
     Args:
-        name: ``module:factory``.
+        name: ``module:factory``, or the records' name of ``factory``.
+        limits: The limits of its process (:mod:`leaderboard.sandbox.confine`).
+        factory: A factory object to run instead of importing ``name`` (it reaches the process
+            by ``fork``, or pickled where processes are spawned).
     """
 
-    def __init__(self, name: str) -> None:
-        self.name = name
+    def __init__(
+        self, name: str, limits: PolicyLimits | None = None, factory: Callable[[Any], Any] | None = None
+    ) -> None:
+        self.name, self.limits = name, limits or PolicyLimits()
         self.fingerprint: str | None = None
+        #: The Landlock ABI the process runs under (0: none) and what that leaves unenforced.
+        self.landlock_abi: int | None = None
+        self.missing: list[str] = []
+        self.scratch = tempfile.mkdtemp(prefix=f"{SCRATCH_PREFIX}{os.getpid()}-")
+        self._killed = False
         ctx = mp_context()
         self.conn, child = ctx.Pipe()
         # Not a daemon: a policy may start processes of its own. It ends with its parent anyway.
         self.process = ctx.Process(
-            target=_host_main, args=(child, name, os.getpid(), list(sys.path)), name=f"policy {name}", daemon=False
+            target=_host_main,
+            args=(child, name, os.getpid(), list(sys.path), self.limits, self.scratch, factory),
+            name=f"policy {name}",
+            daemon=False,
         )
         self.process.start()
         child.close()
@@ -252,6 +288,8 @@ class PolicyHost:
             code = self.process.exitcode
             how = f"killed by signal {-code}" if code is not None and code < 0 else f"exit code {code}"
             self.kill()
+            if code is not None and -code in (signal.SIGXCPU, signal.SIGKILL) and self.cpu_exhausted:
+                raise PolicyError(f"policy {self.name!r} {self.limits.cpu_message()} (stopped during {what})") from None
             raise PolicyError(f"the process of policy {self.name!r} ended during {what} ({how})") from None
         try:
             header, arrays = unpack(data)
@@ -260,6 +298,8 @@ class PolicyHost:
             raise PolicyError(f"the process of policy {self.name!r} sent a malformed reply ({err})") from None
         if "error" in header:
             raise PolicyError(str(header["error"]))
+        if "fingerprint" in header and self.fingerprint is not None:  # it imported more of its own code
+            self.fingerprint = str(header["fingerprint"])
         return header, arrays
 
     def handshake(self, deadline: Deadline) -> str:
@@ -271,7 +311,20 @@ class PolicyHost:
         if self.fingerprint is None:
             header, _ = self._receive(deadline, "the import of its module")
             self.fingerprint = str(header.get("fingerprint"))
+            self.landlock_abi = int(header.get("landlock_abi", 0))
+            self.missing = [str(m) for m in header.get("missing", [])]
         return self.fingerprint
+
+    @property
+    def cpu_used(self) -> float:
+        """CPU seconds the process has used so far (kept after it ends)."""
+        if self.process.pid is not None and self.process.exitcode is None:
+            self._cpu_used = cpu_seconds_used(self.process.pid)
+        return getattr(self, "_cpu_used", 0.0)
+
+    @property
+    def cpu_exhausted(self) -> bool:
+        return self.cpu_used >= self.limits.cpu_seconds - 1.0
 
     def request(self, op: str, payload: Any, deadline: Deadline) -> dict[str, NDArray[np.float64]]:
         """Send one request and wait for its reply's arrays."""
@@ -282,48 +335,61 @@ class PolicyHost:
         return self._receive(deadline, f"{op}()")[1]
 
     def kill(self) -> None:
-        """Stop the process at once."""
-        if self.process.is_alive():
-            self.process.kill()
+        """Stop the process and every process it started, at once; delete its scratch folder."""
+        self.cpu_used  # noqa: B018  (read while the process can still be read)
+        if self.process.pid is not None and not self._killed:
+            # exitcode is None: not reaped yet, so the pid is still the host's own.
+            kill_tree(self.process.pid, alive=self.process.exitcode is None)
+            self._killed = True
         self.process.join(5)
         self.conn.close()
-        if _HOSTS.get(self.name) is self:
-            del _HOSTS[self.name]
+        shutil.rmtree(self.scratch, ignore_errors=True)
+        if _HOSTS.get((self.name, self.limits)) is self:
+            del _HOSTS[(self.name, self.limits)]
 
     def close(self) -> None:
-        """Ask the process to stop; kill it if it does not within a second."""
-        if not self.conn.closed:
-            try:
-                self.conn.send(("close", None))
-            except (OSError, ValueError):
-                pass
-        self.process.join(1)
+        """Stop the process and everything it started (a policy is given no chance to linger)."""
         self.kill()
 
 
-#: One host per policy and process, reused across episodes (the module is imported once).
-_HOSTS: dict[str, PolicyHost] = {}
+#: One host per policy, its limits and process, reused across episodes (the module is imported once).
+_HOSTS: dict[tuple[str, PolicyLimits], PolicyHost] = {}
 
 
-def host_for(name: str, deadline: Deadline) -> PolicyHost:
-    """The (cached) live host of ``name``, started and imported if needed."""
-    host = _HOSTS.get(name)
+def host_for(name: str, deadline: Deadline, limits: PolicyLimits | None = None) -> PolicyHost:
+    """The (cached) live host of ``name``, started and imported if needed.
+
+    A host that has used half its CPU limit is replaced first, so that every episode has at
+    least half of it.
+    """
+    limits = limits or PolicyLimits()
+    host = _HOSTS.get((name, limits))
+    if host is not None and host.alive and host.cpu_used > limits.cpu_seconds / 2:
+        host.close()
+        host = None
     if host is None or not host.alive:
         # Whatever envs earlier episodes left for the cycle collector go now, before the fork copies them.
         gc.collect()
-        host = _HOSTS[name] = PolicyHost(name)
+        host = _HOSTS[(name, limits)] = PolicyHost(name, limits)
     host.handshake(deadline)
     return host
 
 
-def _close_hosts() -> None:
+def close_hosts() -> None:
+    """Stop every host this process started (and delete their scratch folders)."""
     for host in list(_HOSTS.values()):
         host.close()
 
 
+def remove_scratch(owner_pid: int) -> None:
+    """Delete the scratch folders of the hosts that process ``owner_pid`` started (once it is gone)."""
+    for path in glob.glob(os.path.join(tempfile.gettempdir(), f"{SCRATCH_PREFIX}{int(owner_pid)}-*")):
+        shutil.rmtree(path, ignore_errors=True)
+
+
 # Registered after multiprocessing's own exit hook, so it runs first: that hook joins every
 # child process, which would wait for ever on a host still waiting for requests.
-atexit.register(_close_hosts)
+atexit.register(close_hosts)
 
 
 class RemotePolicy:
@@ -339,6 +405,7 @@ class RemotePolicy:
         self.host, self.deadline = host, deadline
         self.agents = description.agents
         self._distribution: NDArray[np.float64] | None = None
+        host.handshake(deadline)  # its first message is the import's: never read it as a reply
         host.request("build", description, deadline)
 
     def reset(self, seed: int | None = None) -> None:

@@ -42,10 +42,10 @@ def test_the_fresh_seeds_reach_the_disk_only_after_every_episode_is_scored(
     monkeypatch.syspath_prepend(str(tmp_path))
     watcher = importlib.import_module("tuned_policy").SeedWatchingPolicy
     (tmp_path / "probe").mkdir()
-    (tmp_path / "probe" / "seeds.json").write_text('{"seeds": [1234567]}')
+    (tmp_path / "probe" / "fresh_seeds.json").write_text('{"seeds": [1234567]}')
     monkeypatch.setenv("SPIN_VERIFY_WATCH", str(tmp_path / "probe"))
-    with pytest.raises(RuntimeError, match="seed 1234567 is already on disk"):
-        watcher.__new__(watcher).reset(1234567)  # the check itself works (no env needed before it)
+    with pytest.raises(RuntimeError, match="the fresh seeds are already on disk in .*fresh_seeds.json"):
+        watcher.__new__(watcher).reset(7)  # the check itself works (no env needed before it)
     out = tmp_path / "out"
     monkeypatch.setenv("SPIN_VERIFY_WATCH", str(out))
     cfg = verify.VerifyConfig(
