@@ -6,7 +6,8 @@ level given, then all five at once, beside the plain world of the same scenario,
 batch. The episode is the timed block (``max_cycles = --steps``), so the onsets of failures
 and stalls fall inside it; a copy whose agents have all failed is restarted inside the block,
 which is part of what the faults cost. Actions are drawn before the clock starts; each figure
-is the best of ``--repeats`` blocks (the least disturbed by other load on a shared machine),
+is the best of ``--repeats`` blocks, on ``--threads`` threads (default one, as
+``benchmarks/vec_step.py``) (the least disturbed by other load on a shared machine),
 by wall time and by the process's CPU time (less disturbed still).
 
 Usage::
@@ -37,9 +38,11 @@ LEVELS: dict[str, dict[str, Any]] = {
 }
 
 
-def rate(scenario: str, n: int, e: int, steps: int, repeats: int, faults: dict[str, Any]) -> tuple[float, float]:
+def rate(
+    scenario: str, n: int, e: int, steps: int, repeats: int, faults: dict[str, Any], threads: int = 1
+) -> tuple[float, float]:
     """Best team-steps per second over ``repeats`` episodes of ``steps`` steps: by wall and by process CPU time."""
-    env = spin_envs.make_vec(scenario, num_envs=e, n_agents=n, max_cycles=steps, **faults)
+    env = spin_envs.make_vec(scenario, num_envs=e, n_agents=n, max_cycles=steps, threads=threads, **faults)
     actions = np.random.default_rng(0).random((steps, e, n, 5))
     env.reset(seed=0)
     for t in range(min(steps, 3)):  # compile the kernels off the clock
@@ -61,6 +64,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--envs", type=int, nargs="+", default=[64, 256])
     parser.add_argument("--steps", type=int, default=60)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="threads of the world's kernels (default 1; the fault kernels run on one)",
+    )
     parser.add_argument("--json", default=None, help="also write the figures to this file")
     args = parser.parse_args(argv)
     rows = []
@@ -68,9 +77,9 @@ def main(argv: list[str] | None = None) -> int:
     print("team-steps per second by wall time [by process CPU time]; slowdown = plain / faults")
     print(f"{'fault':>16} {'E':>5} {'plain /s':>20} {'faults /s':>20} {'slowdown':>15}")
     for e in args.envs:
-        plain, plain_cpu = rate(args.scenario, args.n_agents, e, args.steps, args.repeats, {})
+        plain, plain_cpu = rate(args.scenario, args.n_agents, e, args.steps, args.repeats, {}, args.threads)
         for name, levels in LEVELS.items():
-            faulty, faulty_cpu = rate(args.scenario, args.n_agents, e, args.steps, args.repeats, levels)
+            faulty, faulty_cpu = rate(args.scenario, args.n_agents, e, args.steps, args.repeats, levels, args.threads)
             slow, slow_cpu = plain / faulty, plain_cpu / faulty_cpu
             rows.append(
                 {"fault": name, "envs": e, "plain": plain, "faults": faulty, "slowdown": slow}

@@ -16,36 +16,31 @@ Modules: :mod:`~spin_envs.kernels.grid` (the cell grid and the compile settings)
 :mod:`~spin_envs.kernels.observe` (peer search and observations),
 :mod:`~spin_envs.kernels.points` (nearest targets, the action check, lattice owners),
 :mod:`~spin_envs.kernels.stress` (observation noise and dropout),
-:mod:`~spin_envs.kernels.faults` (fault draws, stalled actuators, lost links, failed rows; on one thread) and
-:mod:`~spin_envs.kernels.parallel` (the others on several threads, chunks of copies).
+:mod:`~spin_envs.kernels.faults` (fault draws, stalled actuators, lost links, failed rows) and
+:mod:`~spin_envs.kernels.parallel` (all of them on several threads, chunks of copies).
 
 The names exported here are the ones the rest of the package calls: each runs on the threads
 its caller asked for with :func:`~spin_envs.kernels.parallel.using_threads` (one by default),
 with results bit-identical for any thread count.
 """
 
-from spin_envs.kernels.faults import (
-    NEVER,
-    draw_onsets,
-    draw_shifts,
-    hold_faulty,
-    lose_links,
-    survivor_mean,
-    zero_failed,
-)
+from spin_envs.kernels.faults import NEVER, draw_onsets, draw_shifts, survivor_mean
 from spin_envs.kernels.grid import DENSE_MAX
 from spin_envs.kernels.parallel import (
     available_threads,
     current_threads,
     exclusion_sequential,
     exclusion_vectorized,
+    hold_faulty,
     integrate,
+    lose_links,
     nearest_peers,
     nearest_points,
     nearest_two,
     resolve_threads,
     stress_observations,
     using_threads,
+    zero_failed,
 )
 from spin_envs.kernels.parallel import observe_all as observe
 from spin_envs.kernels.points import action_status

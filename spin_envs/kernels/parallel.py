@@ -25,7 +25,7 @@ import numpy as np
 from numba import prange
 from numpy.typing import NDArray
 
-from spin_envs.kernels import motion, points, sequential, stress
+from spin_envs.kernels import faults, motion, points, sequential, stress
 from spin_envs.kernels.observe import nearest_peers as serial_nearest_peers
 from spin_envs.kernels.observe import observe as serial_observe
 
@@ -35,7 +35,9 @@ __all__ = [
     "current_threads",
     "exclusion_sequential",
     "exclusion_vectorized",
+    "hold_faulty",
     "integrate",
+    "lose_links",
     "nearest_peers",
     "nearest_points",
     "nearest_two",
@@ -43,6 +45,7 @@ __all__ = [
     "resolve_threads",
     "stress_observations",
     "using_threads",
+    "zero_failed",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -198,6 +201,30 @@ def _nearest_two_chunks(pts, pos, first, second, owner, chunks):  # pragma: no c
         points.nearest_two_into(pts, pos[lo:hi], first[lo:hi], second[lo:hi], owner[lo:hi])
 
 
+@pjit
+def _hold_chunks(act, vel, failed_at, stuck_at, t_next, chunks):  # pragma: no cover
+    e = act.shape[0]
+    for c in prange(chunks):
+        lo, hi = c * e // chunks, (c + 1) * e // chunks
+        faults.hold_faulty(act[lo:hi], vel[lo:hi], failed_at[lo:hi], stuck_at[lo:hi], t_next[lo:hi])
+
+
+@pjit
+def _links_chunks(obs, keys, counters, rate, peer_start, mask_start, chunks):  # pragma: no cover
+    e = obs.shape[0]
+    for c in prange(chunks):
+        lo, hi = c * e // chunks, (c + 1) * e // chunks
+        faults.lose_links(obs[lo:hi], keys[lo:hi], counters[lo:hi], rate, peer_start, mask_start)
+
+
+@pjit
+def _failed_chunks(obs, failed_at, t, chunks):  # pragma: no cover
+    e = obs.shape[0]
+    for c in prange(chunks):
+        lo, hi = c * e // chunks, (c + 1) * e // chunks
+        faults.zero_failed(obs[lo:hi], failed_at[lo:hi], t[lo:hi])
+
+
 # ------------------------------------------------------------------ dispatch
 # Each function has the serial kernel's signature and result; it runs the chunked version
 # when the caller asked for threads and there is more than one copy.
@@ -299,3 +326,33 @@ def nearest_two(pts: FloatArray, positions: FloatArray) -> tuple[FloatArray, Flo
     else:
         points.nearest_two_into(*args, first, second, owner)
     return first, second, owner
+
+
+def hold_faulty(act: Any, vel: Any, failed_at: Any, stuck_at: Any, t_next: Any) -> None:
+    """:func:`spin_envs.kernels.faults.hold_faulty` on the caller's threads."""
+    chunks = _chunks(act.shape[0]) if _open_blocks[0] else 1
+    if chunks > 1:
+        with _launch:
+            _hold_chunks(act, vel, failed_at, stuck_at, t_next, chunks)
+    else:
+        faults.hold_faulty(act, vel, failed_at, stuck_at, t_next)
+
+
+def lose_links(obs: Any, keys: Any, counters: Any, rate: float, peer_start: int, mask_start: int) -> None:
+    """:func:`spin_envs.kernels.faults.lose_links` on the caller's threads."""
+    chunks = _chunks(obs.shape[0]) if _open_blocks[0] else 1
+    if chunks > 1:
+        with _launch:
+            _links_chunks(obs, keys, counters, rate, peer_start, mask_start, chunks)
+    else:
+        faults.lose_links(obs, keys, counters, rate, peer_start, mask_start)
+
+
+def zero_failed(obs: Any, failed_at: Any, t: Any) -> None:
+    """:func:`spin_envs.kernels.faults.zero_failed` on the caller's threads."""
+    chunks = _chunks(obs.shape[0]) if _open_blocks[0] else 1
+    if chunks > 1:
+        with _launch:
+            _failed_chunks(obs, failed_at, t, chunks)
+    else:
+        faults.zero_failed(obs, failed_at, t)
