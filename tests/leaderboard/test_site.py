@@ -20,7 +20,8 @@ import pytest
 from playwright.sync_api import Browser, Page, sync_playwright
 
 from leaderboard.cli import main
-from leaderboard.reports.site import SAFETY_SUMMARY, STUDY_TITLES, build_site, detect_study, key_columns
+from leaderboard.reports.site import STUDY_TITLES, build_site, detect_study
+from leaderboard.reports.site_tables import SAFETY_SUMMARY, key_columns
 from leaderboard.reports.tables import label
 from leaderboard.storage.store import ResultStore
 
