@@ -67,7 +67,7 @@ from leaderboard.evaluation.episode_spec import EpisodeSpec
 from leaderboard.evaluation.records import RECORD_METRICS, record_problem  # re-exported: the evaluator's contract
 from leaderboard.evaluation.scenarios import resolve
 from leaderboard.evaluation.starts import RecordedStart
-from leaderboard.evaluation.survivors import fault_fields, survivor_series, whole_swarm
+from leaderboard.evaluation.survivors import fault_fields, hold_still, survivor_series, whole_swarm
 from leaderboard.sandbox.confine import PolicyLimits
 from leaderboard.sandbox.factories import PolicyError, build_policy, check_actions, is_third_party, policy_fingerprint
 from leaderboard.sandbox.host import Deadline, PolicyHost, RemotePolicy, host_for
@@ -168,12 +168,7 @@ def rollout(
         if alive is not None:
             alive.append(base.alive.copy())
             if not base.agents:  # every agent has failed: nobody moves for the rest of the episode
-                rest = horizon - t - 1
-                positions, targets, alive = (
-                    positions + [positions[-1]] * rest,
-                    targets + [targets[-1]] * rest,
-                    alive + [alive[-1]] * rest,
-                )
+                positions, targets, alive = hold_still(positions, targets, alive, horizon)
                 break
         if t + 1 < horizon and truncations and all(truncations.values()):
             raise ValueError(f"the env truncated after {t + 1} steps, before steps={horizon}")

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from leaderboard.evaluation.scenarios import resolve
 from spin_envs.config import WorldConfig
 
-__all__ = ["fault_fields", "survivor_series", "whole_swarm"]
+__all__ = ["fault_fields", "hold_still", "survivor_series", "whole_swarm"]
 
 
 def whole_swarm(
@@ -36,6 +36,17 @@ def whole_swarm(
         return dict(obs)
     zero = np.zeros(obs_dim, np.float32)
     return {a: obs[a] if a in obs else zero.copy() for a in agents}
+
+
+def hold_still(
+    positions: list[NDArray[np.float64]],
+    targets: list[NDArray[np.float64]],
+    alive: list[NDArray[np.bool_]],
+    horizon: int,
+) -> tuple[list[NDArray[np.float64]], list[NDArray[np.float64]], list[NDArray[np.bool_]]]:
+    """An episode's states padded to ``horizon + 1`` with its last one (every agent has failed: nothing moves)."""
+    rest = horizon + 1 - len(positions)
+    return positions + [positions[-1]] * rest, targets + [targets[-1]] * rest, alive + [alive[-1]] * rest
 
 
 def survivor_series(
