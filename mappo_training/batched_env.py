@@ -93,7 +93,9 @@ class BatchedSwarmEnv(EnvBase):
         shard: ``(offset, run_copies)`` when these copies are a slice of a larger run's.
         threads: Threads of the world's compiled kernels (``None``: auto, see
             :class:`spin_envs.world.BatchedWorld`); the results do not depend on it.
-        **overrides: Scenario config fields (``n_agents=…``).
+        **overrides: Scenario config fields (``n_agents=…``) and fault levels (``attrition_rate=…``);
+            under attrition a copy whose agents have all failed is terminated, and a failed
+            agent's observation row is zeros (its actions are ignored).
     """
 
     def __init__(
@@ -120,7 +122,7 @@ class BatchedSwarmEnv(EnvBase):
         # A one-copy env describes the spaces; the copies themselves live in ``world``.
         self.template: SwarmEnv = spin_envs.make(scenario, **overrides).unwrapped
         base = self.template
-        self.world = BatchedWorld(base.scenario, base.config, n_envs, threads=threads)
+        self.world = BatchedWorld(base.scenario, base.config, n_envs, threads=threads, faults=base.world.faults)
         self.scenario_name = base.scenario_name
         self.n_envs = n_envs
         self.n_agents = base.config.n_agents
@@ -214,6 +216,7 @@ class BatchedSwarmEnv(EnvBase):
         else:
             reward = np.repeat(team_reward.astype(np.float32)[:, None], self.n_agents, axis=1)
         trunc = torch.from_numpy(truncated.copy()).unsqueeze(-1)
+        term = torch.from_numpy(self.world.terminated.copy()).unsqueeze(-1)
         return TensorDict(
             {
                 "agents": TensorDict(
@@ -221,8 +224,8 @@ class BatchedSwarmEnv(EnvBase):
                     batch_size=(self.n_envs, self.n_agents),
                 ),
                 "state": torch.from_numpy(self.world.state()),
-                "done": trunc.clone(),
-                "terminated": torch.zeros_like(trunc),
+                "done": trunc | term,
+                "terminated": term,
                 "truncated": trunc,
             },
             batch_size=self.batch_size,

@@ -16,6 +16,7 @@ the loss). Outputs in ``out_dir``:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -110,6 +111,7 @@ class Trainer:
             n_agents=cfg.n_agents,
             max_cycles=cfg.max_cycles,
             threads=env_threads,
+            **dataclasses.asdict(cfg.faults),
         )
         self.env_info = env_info_of(self.env.template)
         self.actor_net = actor_net(

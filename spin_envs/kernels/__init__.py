@@ -15,7 +15,8 @@ Modules: :mod:`~spin_envs.kernels.grid` (the cell grid and the compile settings)
 :mod:`~spin_envs.kernels.sequential` (the prototype's pair-by-pair exclusion),
 :mod:`~spin_envs.kernels.observe` (peer search and observations),
 :mod:`~spin_envs.kernels.points` (nearest targets, the action check, lattice owners),
-:mod:`~spin_envs.kernels.stress` (observation noise and dropout) and
+:mod:`~spin_envs.kernels.stress` (observation noise and dropout),
+:mod:`~spin_envs.kernels.faults` (fault draws, stalled actuators, lost links, failed rows) and
 :mod:`~spin_envs.kernels.parallel` (all of them on several threads, chunks of copies).
 
 The names exported here are the ones the rest of the package calls: each runs on the threads
@@ -23,19 +24,23 @@ its caller asked for with :func:`~spin_envs.kernels.parallel.using_threads` (one
 with results bit-identical for any thread count.
 """
 
+from spin_envs.kernels.faults import NEVER, draw_onsets, draw_shifts, survivor_mean
 from spin_envs.kernels.grid import DENSE_MAX
 from spin_envs.kernels.parallel import (
     available_threads,
     current_threads,
     exclusion_sequential,
     exclusion_vectorized,
+    hold_faulty,
     integrate,
+    lose_links,
     nearest_peers,
     nearest_points,
     nearest_two,
     resolve_threads,
     stress_observations,
     using_threads,
+    zero_failed,
 )
 from spin_envs.kernels.parallel import observe_all as observe
 from spin_envs.kernels.points import action_status
@@ -43,18 +48,25 @@ from spin_envs.kernels.sequential import PUSH_TOLERANCE
 
 __all__ = [
     "DENSE_MAX",
+    "NEVER",
     "PUSH_TOLERANCE",
     "action_status",
+    "draw_onsets",
+    "draw_shifts",
     "available_threads",
     "current_threads",
     "exclusion_sequential",
     "exclusion_vectorized",
+    "hold_faulty",
     "integrate",
+    "lose_links",
     "nearest_peers",
     "nearest_points",
     "nearest_two",
     "observe",
     "resolve_threads",
     "stress_observations",
+    "survivor_mean",
+    "zero_failed",
     "using_threads",
 ]

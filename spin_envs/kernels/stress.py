@@ -22,7 +22,7 @@ def _mix(z):  # pragma: no cover - compiled
 
 
 @jit
-def _uniform(key, counter, item):  # pragma: no cover - compiled
+def uniform(key, counter, item):  # pragma: no cover - compiled
     """A uniform draw in ``(0, 1)`` that depends only on ``(key, counter, item)``."""
     z = _mix(key ^ _mix(counter * _GOLDEN + np.uint64(item)))
     return (float(z >> np.uint64(11)) + 0.5) * (1.0 / 9007199254740992.0)
@@ -56,10 +56,10 @@ def stress_observations(obs, keys, counters, kind, level, peer_start, mask_start
                     continue
                 item = 2 * (i * d + q)
                 if kind == 0:
-                    u1 = _uniform(key, counter, item)
-                    u2 = _uniform(key, counter, item + 1)
+                    u1 = uniform(key, counter, item)
+                    u2 = uniform(key, counter, item + 1)
                     z = math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
                     value = np.float32(float(obs[e, i, q]) + level * z)
                     obs[e, i, q] = min(max(value, low[q]), high[q])
-                elif _uniform(key, counter, item) < level:
+                elif uniform(key, counter, item) < level:
                     obs[e, i, q] = 0.0

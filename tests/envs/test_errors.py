@@ -110,7 +110,9 @@ def test_gymnasium_view_checks_actions() -> None:
 
 
 def test_step_before_reset_and_after_truncation(env_id: str, stress: dict[str, float]) -> None:
-    env = spin_envs.make(env_id, max_cycles=2, **stress)
+    # Two-step episodes; a delay may be at most the episode's length.
+    short = {**stress, "max_cycles": 2, "obs_delay": min(stress.get("obs_delay", 0), 2)}
+    env = spin_envs.make(env_id, **short)
     with pytest.raises(RuntimeError, match="reset"):
         env.step({a: np.zeros(5) for a in env.possible_agents})
     with pytest.raises(RuntimeError, match="reset"):

@@ -25,7 +25,7 @@ MOST = kernels.available_threads()
 
 # Every stage of a step: both exclusion modes, the three scenarios' targets and rewards, the
 # grid path of the peer search (N above the dense limit), the stress layers, recorded target
-# paths, next-step autoreset, and a copy count that no thread count divides.
+# paths, next-step autoreset, the five faults, and a copy count that no thread count divides.
 CASES: dict[str, dict[str, Any]] = {
     "tracking-vectorized": {"env_id": "tracking", "num_envs": 7, "n_agents": 6},
     "coverage-sequential": {"env_id": "coverage", "num_envs": 5, "n_agents": 8, "exclusion": "sequential"},
@@ -34,6 +34,10 @@ CASES: dict[str, dict[str, Any]] = {
     "multi_goal-grid-sequential": {
         "env_id": "multi_goal", "num_envs": 4, "n_agents": kernels.DENSE_MAX + 9, "arena_size": 400.0,
         "exclusion": "sequential",
+    },
+    "coverage-faults": {
+        "env_id": "coverage", "num_envs": 5, "n_agents": 8, "noise_sigma": 0.5, "attrition_rate": 0.5,
+        "stuck_rate": 0.3, "byzantine_rate": 0.5, "obs_delay": 2, "link_loss": 0.3,
     },
 }  # fmt: skip
 

@@ -32,7 +32,7 @@ def _usage_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
 def test_a_mistyped_subcommand_lists_them_and_suggests_the_closest(capsys: pytest.CaptureFixture[str]) -> None:
     assert _usage_error(["rnu"], capsys) == (
         "spin-leaderboard: error: unknown subcommand 'rnu': expected one of run, stress, robustness, scaling, "
-        "tensor-bench, diagnostics, site, latency, verify, ablation, budget. Did you mean 'run'?"
+        "tensor-bench, diagnostics, site, latency, verify, ablation, budget, faults. Did you mean 'run'?"
     )
 
 
