@@ -8,8 +8,8 @@ numba may use (``NUMBA_NUM_THREADS``, by default the machine's cores); VMAS 1.5
 ``simple_spread`` (``SimpleSpreadMPE``) through a jitted, vmapped ``env.step`` and a
 ``lax.scan`` rollout on one XLA thread, in a separate interpreter (``--jaxmarl-python``, or
 this one when it has ``jaxmarl``: JaxMARL pins an older Gymnasium, so it usually lives in an
-environment of its own). VMAS is timed only up to ``--vmas-max-agents`` agent-copies
-``E × N`` (it takes minutes beyond), so that the default run stays short.
+environment of its own). VMAS is timed only up to ``--vmas-max-pairs`` agent pairs
+``E × N²`` (its step is quadratic in ``N``: minutes beyond), so that the default run stays short.
 
 Actions are drawn before the clock starts and episodes never end inside a timed block
 (resets off the clock, as VMAS, whose ``step`` never resets). Each figure is the best of
@@ -190,7 +190,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=3, help="timed blocks per figure (the best is kept)")
     parser.add_argument("--no-vmas", action="store_true", help="skip VMAS")
     parser.add_argument(
-        "--vmas-max-agents", type=int, default=20_000, help="time VMAS only up to this many agent-copies E x N"
+        "--vmas-max-pairs",
+        type=int,
+        default=500_000,
+        help="time VMAS only up to this many agent pairs E x N^2 (its collision step is quadratic in N)",
     )
     parser.add_argument("--jaxmarl-python", default=None, help="python of an environment with jaxmarl and jax")
     parser.add_argument("--json", default=None, help="also write the figures to this JSON file")
@@ -216,7 +219,7 @@ def main(argv: list[str] | None = None) -> None:
         one = time_spin(e, n, "vectorized", args.steps, args.repeats, 1)
         every = time_spin(e, n, "vectorized", args.steps, args.repeats, threads)
         seq = time_spin(e, n, "sequential", args.steps, args.repeats, 1)
-        vmas_here = not args.no_vmas and e * n <= args.vmas_max_agents
+        vmas_here = not args.no_vmas and e * n * n <= args.vmas_max_pairs
         vm = time_vmas(e, n, args.steps, args.repeats) if vmas_here else None
         jr = jax["rates"].get(str(e)) if jax and n == 10 else None
         rows.append({"E": e, "N": n, "threads": threads, "one": one, "all": every, "sequential": seq, "vmas": vm,

@@ -194,7 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=_env_threads,
         default=None,
         metavar="T",
-        help="threads of the collection env's compiled kernels (default: auto, every core from 2048 agent-copies "
+        help="threads of the collection env's compiled kernels (default: auto, every core from 8192 agent-copies "
         "E x N on, else 1); the batches are the same for any number",
     )
     parser.add_argument("--no-progress", action="store_true", help="hide the tqdm progress bar")

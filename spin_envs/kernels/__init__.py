@@ -19,32 +19,28 @@ Modules: :mod:`~spin_envs.kernels.grid` (the cell grid and the compile settings)
 :mod:`~spin_envs.kernels.faults` (fault draws, stalled actuators, lost links, failed rows) and
 :mod:`~spin_envs.kernels.parallel` (all of them on several threads, chunks of copies).
 
-The names exported here are the ones the rest of the package calls: each runs on the threads
-its caller asked for with :func:`~spin_envs.kernels.parallel.using_threads` (one by default),
-with results bit-identical for any thread count.
+The names exported here are the ones the rest of the package calls (looked up at each call):
+the serial kernels, replaced by their threaded dispatchers while a
+:func:`~spin_envs.kernels.parallel.using_threads` block is open, so that each runs on the
+threads its caller asked for (one by default), with results bit-identical for any count.
 """
 
-from spin_envs.kernels.faults import NEVER, draw_onsets, draw_shifts, survivor_mean
-from spin_envs.kernels.grid import DENSE_MAX
-from spin_envs.kernels.parallel import (
-    available_threads,
-    current_threads,
-    exclusion_sequential,
-    exclusion_vectorized,
+from spin_envs.kernels.faults import (
+    NEVER,
+    draw_onsets,
+    draw_shifts,
     hold_faulty,
-    integrate,
     lose_links,
-    nearest_peers,
-    nearest_points,
-    nearest_two,
-    resolve_threads,
-    stress_observations,
-    using_threads,
+    survivor_mean,
     zero_failed,
 )
-from spin_envs.kernels.parallel import observe_all as observe
-from spin_envs.kernels.points import action_status
-from spin_envs.kernels.sequential import PUSH_TOLERANCE
+from spin_envs.kernels.grid import DENSE_MAX
+from spin_envs.kernels.motion import exclusion_vectorized, integrate
+from spin_envs.kernels.observe import nearest_peers, observe
+from spin_envs.kernels.parallel import available_threads, current_threads, nearest_two, resolve_threads, using_threads
+from spin_envs.kernels.points import action_status, nearest_points
+from spin_envs.kernels.sequential import PUSH_TOLERANCE, exclusion_sequential
+from spin_envs.kernels.stress import stress_observations
 
 __all__ = [
     "DENSE_MAX",

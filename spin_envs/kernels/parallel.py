@@ -15,6 +15,7 @@ thread pool. ``NUMBA_NUM_THREADS`` caps what can be asked for (numba's own rule)
 
 from __future__ import annotations
 
+import sys
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -56,8 +57,7 @@ _state = threading.local()
 # numba's default threading layer (workqueue) aborts the process when two Python threads
 # launch parallel kernels at once: chunked launches take turns.
 _launch = threading.Lock()
-# How many using_threads() blocks are open in any thread: while none is, a dispatch costs one
-# global read before the serial kernel (the single env's step makes several).
+# How many using_threads() blocks are open in any thread (see _install).
 _open_blocks = [0]
 _blocks_lock = threading.Lock()
 
@@ -85,6 +85,8 @@ def using_threads(threads: int) -> Iterator[None]:
     _state.threads = threads
     with _blocks_lock:
         _open_blocks[0] += 1
+        if _open_blocks[0] == 1:
+            _install(threaded=True)
     # numba's own thread count is per calling thread too; touch it only when threads are used,
     # so that serial code never starts numba's thread pool.
     numba_before = numba.get_num_threads() if threads > 1 else None
@@ -96,13 +98,15 @@ def using_threads(threads: int) -> Iterator[None]:
         _state.threads = before
         with _blocks_lock:
             _open_blocks[0] -= 1
+            if _open_blocks[0] == 0:
+                _install(threaded=False)
         if numba_before is not None:
             numba.set_num_threads(numba_before)
 
 
 #: Auto mode uses every available thread from this many agent-copies (``E × N``) on: below it
 #: a step is too short for the threads' start-up to pay.
-AUTO_MIN_AGENT_COPIES = 2048
+AUTO_MIN_AGENT_COPIES = 8192
 
 
 def resolve_threads(threads: int | None, copies: int, agents: int) -> int:
@@ -356,3 +360,40 @@ def zero_failed(obs: Any, failed_at: Any, t: Any) -> None:
             _failed_chunks(obs, failed_at, t, chunks)
     else:
         faults.zero_failed(obs, failed_at, t)
+
+
+# ------------------------------------------------------------------ install
+# The package's names (``spin_envs.kernels.integrate`` …), which the rest of the package looks
+# up at each call: the serial kernels while no using_threads() block is open anywhere (a
+# single env's step then pays nothing for threads), the dispatchers above while one is (they
+# still run serially for a caller in another Python thread, which has no block of its own).
+_SERIAL: dict[str, Any] = {
+    "integrate": motion.integrate,
+    "exclusion_vectorized": motion.exclusion_vectorized,
+    "exclusion_sequential": sequential.exclusion_sequential,
+    "nearest_peers": serial_nearest_peers,
+    "observe": serial_observe,
+    "stress_observations": stress.stress_observations,
+    "nearest_points": points.nearest_points,
+    "hold_faulty": faults.hold_faulty,
+    "lose_links": faults.lose_links,
+    "zero_failed": faults.zero_failed,
+}
+_THREADED: dict[str, Any] = {
+    "integrate": integrate,
+    "exclusion_vectorized": exclusion_vectorized,
+    "exclusion_sequential": exclusion_sequential,
+    "nearest_peers": nearest_peers,
+    "observe": observe_all,
+    "stress_observations": stress_observations,
+    "nearest_points": nearest_points,
+    "hold_faulty": hold_faulty,
+    "lose_links": lose_links,
+    "zero_failed": zero_failed,
+}
+
+
+def _install(threaded: bool) -> None:
+    package = sys.modules["spin_envs.kernels"]
+    for name, kernel in (_THREADED if threaded else _SERIAL).items():
+        setattr(package, name, kernel)
