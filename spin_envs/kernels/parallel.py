@@ -15,6 +15,7 @@ thread pool. ``NUMBA_NUM_THREADS`` caps what can be asked for (numba's own rule)
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 from collections.abc import Iterator
@@ -32,6 +33,7 @@ from spin_envs.kernels.observe import observe as serial_observe
 
 __all__ = [
     "AUTO_MIN_AGENT_COPIES",
+    "AUTO_MIN_AGENT_PAIRS",
     "available_threads",
     "current_threads",
     "exclusion_sequential",
@@ -89,6 +91,8 @@ def using_threads(threads: int) -> Iterator[None]:
             _install(threaded=True)
     # numba's own thread count is per calling thread too; touch it only when threads are used,
     # so that serial code never starts numba's thread pool.
+    if threads > 1:
+        _choose_threading_layer()
     numba_before = numba.get_num_threads() if threads > 1 else None
     if numba_before is not None:
         numba.set_num_threads(threads)
@@ -104,24 +108,39 @@ def using_threads(threads: int) -> Iterator[None]:
             numba.set_num_threads(numba_before)
 
 
-#: Auto mode uses every available thread from this many agent-copies (``E × N``) on: below it
-#: a step is too short for the threads' start-up to pay.
+#: Auto mode, with an OpenMP or TBB threading layer (``NUMBA_THREADING_LAYER``), uses every
+#: available thread from this many agent-copies ``E × N`` on: below it a step is too short for
+#: the threads' start-up to pay.
 AUTO_MIN_AGENT_COPIES = 8192
+#: Auto mode, with numba's own work queue (the default here, see :func:`using_threads`), uses
+#: every available thread from this many agent pairs ``E × N²`` on: its launches cost more, so
+#: only copies with many agents pay for them.
+AUTO_MIN_AGENT_PAIRS = 1_000_000
+
+
+def _fast_layer() -> bool:
+    """Whether numba's threads run (or will run) on an OpenMP or TBB layer rather than the work queue."""
+    try:
+        return numba.threading_layer() in ("omp", "tbb")
+    except ValueError:  # not started yet: the layer asked for, if any
+        return os.environ.get("NUMBA_THREADING_LAYER", "").lower() in ("omp", "tbb", "threadsafe")
 
 
 def resolve_threads(threads: int | None, copies: int, agents: int) -> int:
     """The threads a world of ``copies`` copies of ``agents`` agents steps on.
 
     Args:
-        threads: ``None`` (auto: :func:`available_threads` from
-            :data:`AUTO_MIN_AGENT_COPIES` agent-copies on, else 1) or an integer in
+        threads: ``None`` (auto: :func:`available_threads` from :data:`AUTO_MIN_AGENT_PAIRS`
+            agent pairs on with numba's work queue, from :data:`AUTO_MIN_AGENT_COPIES`
+            agent-copies on with an OpenMP or TBB layer; else 1) or an integer in
             ``[1, available_threads()]``.
         copies: ``E``; more threads than copies are never used.
         agents: ``N``.
     """
     most = available_threads()
     if threads is None:
-        wanted = most if copies >= 2 and copies * agents >= AUTO_MIN_AGENT_COPIES else 1
+        big = copies * agents >= AUTO_MIN_AGENT_COPIES if _fast_layer() else copies * agents**2 >= AUTO_MIN_AGENT_PAIRS
+        wanted = most if copies >= 2 and big else 1
     elif isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not 1 <= threads <= most:
         raise ValueError(
             f"threads={threads!r} is invalid: expected None (auto) or an integer in [1, {most}] "
@@ -130,6 +149,21 @@ def resolve_threads(threads: int | None, copies: int, agents: int) -> int:
     else:
         wanted = int(threads)
     return max(1, min(wanted, copies))
+
+
+def _choose_threading_layer() -> None:
+    """Start numba's threads with its own work queue unless something chose a layer already.
+
+    numba's OpenMP layer and torch share one OpenMP runtime, so numba setting its thread count
+    would change torch's (and with it the caller's training results); the work-queue layer
+    touches nothing outside numba. ``NUMBA_THREADING_LAYER``, or numba threads started earlier
+    by other code, take precedence.
+    """
+    try:
+        numba.threading_layer()  # raises until numba's threads have started
+    except ValueError:
+        if numba.config.THREADING_LAYER == "default" and "NUMBA_THREADING_LAYER" not in os.environ:  # type: ignore[attr-defined]
+            numba.config.THREADING_LAYER = "workqueue"  # type: ignore[attr-defined]
 
 
 def _chunks(copies: int) -> int:

@@ -17,7 +17,8 @@ import pytest
 
 import spin_envs
 from spin_envs import kernels
-from spin_envs.kernels.parallel import AUTO_MIN_AGENT_COPIES, resolve_threads, using_threads
+from spin_envs.kernels import parallel
+from spin_envs.kernels.parallel import AUTO_MIN_AGENT_COPIES, AUTO_MIN_AGENT_PAIRS, resolve_threads, using_threads
 from spin_envs.world import BatchedWorld
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -89,11 +90,41 @@ def test_the_single_env_and_small_batches_stay_on_one_thread() -> None:
     assert spin_envs.make_vec("tracking", num_envs=4).world.threads == 1
 
 
-def test_auto_uses_every_thread_exactly_from_the_threshold() -> None:
+def test_auto_uses_every_thread_exactly_from_the_threshold_of_a_fast_layer(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(parallel, "_fast_layer", lambda: True)
     assert resolve_threads(None, 2, AUTO_MIN_AGENT_COPIES // 2) == min(MOST, 2)
     assert resolve_threads(None, 2, AUTO_MIN_AGENT_COPIES // 2 - 1) == 1
     assert resolve_threads(None, AUTO_MIN_AGENT_COPIES, 1) == MOST
     assert resolve_threads(None, 1, 10 * AUTO_MIN_AGENT_COPIES) == 1  # one copy: nothing to split
+
+
+def test_auto_on_the_work_queue_counts_agent_pairs_exactly_from_the_threshold(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(parallel, "_fast_layer", lambda: False)
+    e = AUTO_MIN_AGENT_PAIRS // 100**2
+    assert resolve_threads(None, e, 100) == min(MOST, e)
+    assert resolve_threads(None, e - 1, 100) == 1
+    assert resolve_threads(None, 4096, 10) == 1  # many copies of small swarms: the queue's launches cost more
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("layer", ["", "workqueue", "omp"])
+def test_a_threaded_world_leaves_torchs_threads_and_uses_the_layer_asked_for(layer: str) -> None:
+    code = (
+        "import torch; torch.set_num_threads(1)\n"
+        "import numba, numpy as np, spin_envs\n"
+        "env = spin_envs.make_vec('tracking', num_envs=8, n_agents=4, threads=2)\n"
+        "env.reset(seed=0); env.step(np.zeros((8, 4, 5), np.float32))\n"
+        "print(numba.threading_layer(), torch.get_num_threads())\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_THREADING_LAYER"}
+    env.update({"NUMBA_NUM_THREADS": "2", "PYTHONPATH": os.pathsep.join([str(ROOT), *sys.path])})
+    if layer:
+        env["NUMBA_THREADING_LAYER"] = layer
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, check=True)
+    used, torch_threads = out.stdout.split()
+    assert used == (layer or "workqueue")
+    if used == "workqueue":  # OpenMP shares its runtime with torch: that is why it is not the default
+        assert torch_threads == "1"
 
 
 def test_never_more_threads_than_copies() -> None:
@@ -146,11 +177,12 @@ def test_worlds_stepped_from_two_python_threads_at_once_agree_with_one() -> None
     assert got == [expected, expected]
 
 
-def test_the_trainer_env_takes_the_option_and_its_ray_shards_use_one_thread() -> None:
+def test_the_trainer_env_takes_the_option_and_its_ray_shards_use_one_thread(monkeypatch: pytest.MonkeyPatch) -> None:
     from mappo_training.batched_env import BatchedSwarmEnv
     from mappo_training.distributed import _shard_env, shard_spec
 
     assert BatchedSwarmEnv("tracking", n_envs=4, threads=2).world.threads == min(2, MOST)
+    monkeypatch.setattr(parallel, "_fast_layer", lambda: True)
     whole = BatchedSwarmEnv("tracking", n_envs=2 * (AUTO_MIN_AGENT_COPIES // 10 + 1), n_agents=10)
     assert whole.world.threads == MOST  # auto: big enough for every thread
     shard = _shard_env(shard_spec(whole), 0, 2, whole.n_envs, 0)
