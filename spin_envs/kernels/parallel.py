@@ -18,7 +18,7 @@ from __future__ import annotations
 import os
 import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
@@ -36,19 +36,9 @@ __all__ = [
     "AUTO_MIN_AGENT_PAIRS",
     "available_threads",
     "current_threads",
-    "exclusion_sequential",
-    "exclusion_vectorized",
-    "hold_faulty",
-    "integrate",
-    "lose_links",
-    "nearest_peers",
-    "nearest_points",
     "nearest_two",
-    "observe_all",
     "resolve_threads",
-    "stress_observations",
     "using_threads",
-    "zero_failed",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -264,82 +254,37 @@ def _failed_chunks(obs, failed_at, t, chunks):  # pragma: no cover
 
 
 # ------------------------------------------------------------------ dispatch
-# Each function has the serial kernel's signature and result; it runs the chunked version
-# when the caller asked for threads and there is more than one copy.
-def integrate(
-    pos: Any, vel: Any, act: Any, retention: float, gain: float, max_speed: float, side: float, wall_bounce: float
-) -> None:
-    """:func:`spin_envs.kernels.motion.integrate` on the caller's threads."""
-    chunks = _chunks(pos.shape[0]) if _open_blocks[0] else 1
-    if chunks > 1:
-        with _launch:
-            _integrate_chunks(pos, vel, act, retention, gain, max_speed, side, wall_bounce, chunks)
-    else:
-        motion.integrate(pos, vel, act, retention, gain, max_speed, side, wall_bounce)
+def _threaded(
+    serial: Any, chunked: Any, copies_arg: int = 0, chunkable: Callable[..., bool] | None = None
+) -> Callable[..., None]:
+    """The dispatcher of one kernel: ``chunked`` on the caller's threads when it asked for some, else ``serial``.
+
+    Args:
+        serial: The serial kernel; the dispatcher takes its arguments and returns nothing.
+        chunked: Its chunked version, which takes the same arguments and then the chunk count.
+        copies_arg: The argument whose leading axis is the copies.
+        chunkable: Whether the arguments may be chunked at all (default: always); otherwise
+            the serial kernel runs (and refuses them with its own message).
+    """
+
+    def run(*args: Any) -> None:
+        chunks = _chunks(args[copies_arg].shape[0])
+        if chunks > 1 and (chunkable is None or chunkable(*args)):
+            with _launch:
+                chunked(*args, chunks)
+        else:
+            serial(*args)
+
+    run.__name__ = serial.__name__
+    run.__doc__ = f":func:`{serial.__module__}.{serial.__name__}` on the caller's threads."
+    return run
 
 
-def exclusion_vectorized(
-    pos: Any, vel: Any, gap: float, factor: float, side: float, wall_bounce: float, sweeps: int
-) -> None:
-    """:func:`spin_envs.kernels.motion.exclusion_vectorized` on the caller's threads."""
-    chunks = _chunks(pos.shape[0]) if _open_blocks[0] else 1
-    if chunks > 1:
-        with _launch:
-            _vectorized_chunks(pos, vel, gap, factor, side, wall_bounce, sweeps, chunks)
-    else:
-        motion.exclusion_vectorized(pos, vel, gap, factor, side, wall_bounce, sweeps)
+def _finite_side(pos: Any, vel: Any, gap: float, factor: float, side: float, sweeps: int) -> bool:
+    return bool(0.0 < side < np.inf)
 
 
-def exclusion_sequential(pos: Any, vel: Any, gap: float, factor: float, side: float, sweeps: int) -> None:
-    """:func:`spin_envs.kernels.sequential.exclusion_sequential` on the caller's threads."""
-    chunks = _chunks(pos.shape[0]) if _open_blocks[0] else 1
-    if chunks > 1 and 0.0 < side < np.inf:  # a bad side is refused by the serial kernel's message
-        with _launch:
-            _sequential_chunks(pos, vel, gap, factor, side, sweeps, chunks)
-    else:
-        sequential.exclusion_sequential(pos, vel, gap, factor, side, sweeps)
-
-
-def nearest_peers(pos: Any, radius: float, k: int, side: float, index: Any, mask: Any) -> None:
-    """:func:`spin_envs.kernels.observe.nearest_peers` on the caller's threads."""
-    chunks = _chunks(pos.shape[0]) if _open_blocks[0] else 1
-    if chunks > 1:
-        with _launch:
-            _peers_chunks(pos, radius, k, side, index, mask, chunks)
-    else:
-        serial_nearest_peers(pos, radius, k, side, index, mask)
-
-
-def observe_all(pos: Any, vel: Any, tgt: Any, radius: float, k: int, side: float, shift: Any, obs: Any) -> None:
-    """:func:`spin_envs.kernels.observe.observe` on the caller's threads."""
-    chunks = _chunks(pos.shape[0]) if _open_blocks[0] else 1
-    if chunks > 1:
-        with _launch:
-            _observe_chunks(pos, vel, tgt, radius, k, side, shift, obs, chunks)
-    else:
-        serial_observe(pos, vel, tgt, radius, k, side, shift, obs)
-
-
-def stress_observations(
-    obs: Any, keys: Any, counters: Any, kind: int, level: float, peer_start: int, mask_start: int, low: Any, high: Any
-) -> None:
-    """:func:`spin_envs.kernels.stress.stress_observations` on the caller's threads."""
-    chunks = _chunks(obs.shape[0]) if _open_blocks[0] else 1
-    if chunks > 1:
-        with _launch:
-            _stress_chunks(obs, keys, counters, kind, level, peer_start, mask_start, low, high, chunks)
-    else:
-        stress.stress_observations(obs, keys, counters, kind, level, peer_start, mask_start, low, high)
-
-
-def nearest_points(pos: Any, pts: Any, dist: Any, owner: Any) -> None:
-    """:func:`spin_envs.kernels.points.nearest_points` on the caller's threads."""
-    chunks = _chunks(pos.shape[0]) if _open_blocks[0] else 1
-    if chunks > 1:
-        with _launch:
-            _nearest_points_chunks(pos, pts, dist, owner, chunks)
-    else:
-        points.nearest_points(pos, pts, dist, owner)
+_nearest_two_into = _threaded(points.nearest_two_into, _nearest_two_chunks, copies_arg=1)
 
 
 def nearest_two(pts: FloatArray, positions: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
@@ -356,44 +301,9 @@ def nearest_two(pts: FloatArray, positions: FloatArray) -> tuple[FloatArray, Flo
     e, p = positions.shape[0], pts.shape[0]
     first, second = np.empty((e, p)), np.empty((e, p))
     owner = np.empty((e, p), np.int64)
-    args = (np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(positions, dtype=np.float64))
-    chunks = _chunks(e) if _open_blocks[0] else 1
-    if chunks > 1:
-        with _launch:
-            _nearest_two_chunks(*args, first, second, owner, chunks)
-    else:
-        points.nearest_two_into(*args, first, second, owner)
+    points_c = np.ascontiguousarray(pts, dtype=np.float64)
+    _nearest_two_into(points_c, np.ascontiguousarray(positions, dtype=np.float64), first, second, owner)
     return first, second, owner
-
-
-def hold_faulty(act: Any, vel: Any, failed_at: Any, stuck_at: Any, t_next: Any) -> None:
-    """:func:`spin_envs.kernels.faults.hold_faulty` on the caller's threads."""
-    chunks = _chunks(act.shape[0]) if _open_blocks[0] else 1
-    if chunks > 1:
-        with _launch:
-            _hold_chunks(act, vel, failed_at, stuck_at, t_next, chunks)
-    else:
-        faults.hold_faulty(act, vel, failed_at, stuck_at, t_next)
-
-
-def lose_links(obs: Any, keys: Any, counters: Any, rate: float, peer_start: int, mask_start: int) -> None:
-    """:func:`spin_envs.kernels.faults.lose_links` on the caller's threads."""
-    chunks = _chunks(obs.shape[0]) if _open_blocks[0] else 1
-    if chunks > 1:
-        with _launch:
-            _links_chunks(obs, keys, counters, rate, peer_start, mask_start, chunks)
-    else:
-        faults.lose_links(obs, keys, counters, rate, peer_start, mask_start)
-
-
-def zero_failed(obs: Any, failed_at: Any, t: Any) -> None:
-    """:func:`spin_envs.kernels.faults.zero_failed` on the caller's threads."""
-    chunks = _chunks(obs.shape[0]) if _open_blocks[0] else 1
-    if chunks > 1:
-        with _launch:
-            _failed_chunks(obs, failed_at, t, chunks)
-    else:
-        faults.zero_failed(obs, failed_at, t)
 
 
 # ------------------------------------------------------------------ install
@@ -413,17 +323,21 @@ _SERIAL: dict[str, Any] = {
     "lose_links": faults.lose_links,
     "zero_failed": faults.zero_failed,
 }
+_CHUNKED: dict[str, Any] = {
+    "integrate": _integrate_chunks,
+    "exclusion_vectorized": _vectorized_chunks,
+    "exclusion_sequential": _sequential_chunks,
+    "nearest_peers": _peers_chunks,
+    "observe": _observe_chunks,
+    "stress_observations": _stress_chunks,
+    "nearest_points": _nearest_points_chunks,
+    "hold_faulty": _hold_chunks,
+    "lose_links": _links_chunks,
+    "zero_failed": _failed_chunks,
+}
 _THREADED: dict[str, Any] = {
-    "integrate": integrate,
-    "exclusion_vectorized": exclusion_vectorized,
-    "exclusion_sequential": exclusion_sequential,
-    "nearest_peers": nearest_peers,
-    "observe": observe_all,
-    "stress_observations": stress_observations,
-    "nearest_points": nearest_points,
-    "hold_faulty": hold_faulty,
-    "lose_links": lose_links,
-    "zero_failed": zero_failed,
+    name: _threaded(kernel, _CHUNKED[name], chunkable=_finite_side if name == "exclusion_sequential" else None)
+    for name, kernel in _SERIAL.items()
 }
 
 

@@ -205,3 +205,31 @@ def test_the_trainer_command_takes_an_env_thread_count(tmp_path: Path) -> None:
     required = ["--scenario", "tracking", "--out", str(tmp_path / "run")]
     assert build_parser().parse_args([*required, "--env-threads", str(MOST)]).env_threads == MOST
     assert build_parser().parse_args(required).env_threads is None
+
+
+def test_a_threaded_world_launches_its_chunked_kernels_and_puts_the_serial_ones_back(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    launches: list[int] = []
+
+    class CountingLock:
+        def __enter__(self) -> None:
+            launches.append(1)
+
+        def __exit__(self, *exc: object) -> None:
+            return None
+
+    serial = kernels.integrate
+    monkeypatch.setattr(parallel, "_launch", CountingLock())
+    env = spin_envs.make_vec("coverage", num_envs=4, n_agents=6, threads=2, noise_sigma=0.5)
+    env.reset(seed=0)
+    before = len(launches)
+    env.step(np.zeros((4, 6, 5), np.float32))
+    # motion, exclusion, observations, noise, the reward's lattice pass: each a chunked launch
+    assert len(launches) - before >= 5
+    assert kernels.integrate is serial  # no world has its threads open any more
+    single = spin_envs.make("coverage", n_agents=6)
+    single.reset(seed=0)
+    count = len(launches)
+    single.step({a: np.zeros(5, np.float32) for a in single.agents})
+    assert len(launches) == count  # the single env never launches
