@@ -47,6 +47,7 @@ __all__ = [
     "EXIT_USAGE",
     "SubCommand",
     "SweepCommand",
+    "add_policy_flags",
     "add_run_flags",
     "add_sweep_flags",
     "at_least",
@@ -128,6 +129,41 @@ def grid_flags(p: argparse.ArgumentParser, scenarios: Sequence[str], what: str) 
     p.add_argument("--no-progress", action="store_true", help="print less while running")
 
 
+def add_policy_flags(g: Any, scenarios_default: str) -> None:
+    """``--scenarios``, ``--policies`` and ``--policy``: what every sweep of policies over scenarios takes.
+
+    Args:
+        g: The argument group (or parser) to add them to.
+        scenarios_default: What ``--scenarios`` defaults to, for its help.
+    """
+    g.add_argument(
+        "--scenarios",
+        nargs="+",
+        type=arg_type(validate_scenario),
+        metavar="S",
+        help=f"registered scenario names or ids (default: {scenarios_default})",
+    )
+    g.add_argument(
+        "--policies",
+        nargs="+",
+        type=arg_type(validate_policy_name),
+        metavar="P",
+        help="policies: built-in names (spin apf cbba cbba_local lloyd random mappo) or module:factory; "
+        f"named policies always run (default: {' '.join(DEFAULT_POLICIES)}, leaving out any that "
+        "cannot be built here, e.g. mappo without a checkpoint, with a note)",
+    )
+    g.add_argument(
+        "--policy",
+        action="append",
+        default=[],
+        type=arg_type(validate_policy_name),
+        metavar="MODULE:FACTORY",
+        help="add a third-party policy: an importable factory(env) -> policy obeying the spin_policies "
+        "protocol. This imports and runs that module's code (in processes of its own; the factory gets an "
+        "observation-only view of the env); the current directory is put on sys.path for it. Repeatable",
+    )
+
+
 def add_sweep_flags(
     p: argparse.ArgumentParser,
     study: str,
@@ -153,32 +189,7 @@ def add_sweep_flags(
             help=f"default: the paper's grid; full: the same grid with {FULL_SEEDS[study]} seeds, enough for "
             "intervals that separate the methods (docs/leaderboard.md; flags below apply on top) (default: default)",
         )
-    g.add_argument(
-        "--scenarios",
-        nargs="+",
-        type=arg_type(validate_scenario),
-        metavar="S",
-        help=f"registered scenario names or ids (default: {' '.join(d.scenarios)})",
-    )
-    g.add_argument(
-        "--policies",
-        nargs="+",
-        type=arg_type(validate_policy_name),
-        metavar="P",
-        help="policies: built-in names (spin apf cbba cbba_local lloyd random mappo) or module:factory; "
-        f"named policies always run (default: {' '.join(DEFAULT_POLICIES)}, leaving out any that "
-        "cannot be built here, e.g. mappo without a checkpoint, with a note)",
-    )
-    g.add_argument(
-        "--policy",
-        action="append",
-        default=[],
-        type=arg_type(validate_policy_name),
-        metavar="MODULE:FACTORY",
-        help="add a third-party policy: an importable factory(env) -> policy obeying the spin_policies "
-        "protocol. This imports and runs that module's code (in processes of its own; the factory gets an "
-        "observation-only view of the env); the current directory is put on sys.path for it. Repeatable",
-    )
+    add_policy_flags(g, " ".join(d.scenarios))
     g.add_argument(
         "--seeds", type=arg_type(positive_int), metavar="K", help=f"number of seeds (default: {len(d.seeds)})"
     )

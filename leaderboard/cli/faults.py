@@ -14,11 +14,10 @@ from pathlib import Path
 from typing import Any
 
 from leaderboard.argtypes import arg_type, nonneg_float, positive_int
-from leaderboard.cli.base import SubCommand, add_run_flags, run_options, usage_error
-from leaderboard.sandbox.factories import validate_policy_name
+from leaderboard.cli.base import SubCommand, add_policy_flags, add_run_flags, run_options, usage_error
 from leaderboard.studies.faults import FAULT_LEVELS, PRESETS, STUDY, FaultsConfig, fault_plan
 from leaderboard.studies.paper import run_plan_study
-from leaderboard.studies.sweeps import COUPLINGS, DEFAULT_POLICIES, validate_scenario
+from leaderboard.studies.sweeps import COUPLINGS, DEFAULT_POLICIES
 
 __all__ = ["Faults", "config_from_args"]
 
@@ -81,24 +80,7 @@ class Faults(SubCommand):
             help=f"quick: {len(quick.seeds)} seeds of {quick.steps} steps, a few minutes on 2 cores; full: "
             f"{len(full.seeds)} seeds of {full.steps} steps (flags below apply on top) (default: quick)",
         )
-        g.add_argument(
-            "--scenarios", nargs="+", type=arg_type(validate_scenario), metavar="S", help="scenarios (default: all)"
-        )
-        g.add_argument(
-            "--policies",
-            nargs="+",
-            type=arg_type(validate_policy_name),
-            metavar="P",
-            help=f"built-in names or module:factory; named policies always run (default: {' '.join(DEFAULT_POLICIES)})",
-        )
-        g.add_argument(
-            "--policy",
-            action="append",
-            default=[],
-            type=arg_type(validate_policy_name),
-            metavar="MODULE:FACTORY",
-            help="add a third-party policy (imports and runs that module's code in processes of its own). Repeatable",
-        )
+        add_policy_flags(g, "all")
         g.add_argument(
             "--seeds", type=arg_type(positive_int), metavar="K", help="number of seeds (default: the preset's)"
         )
