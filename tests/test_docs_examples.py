@@ -1,73 +1,39 @@
 """Every ```python block of README.md and docs/*.md runs as pasted, in a fresh process and an empty folder.
 
+Each block's process is forked from one that has imported only third-party libraries (see
+``PRELOAD``); the project's packages are imported by the block, as pasted.
+
 A block that cannot run on its own (a file's excerpt, a script that needs arguments or another
 environment) is marked on the line before its fence with ``<!-- fragment: why -->``; it is
-reported with that reason and not run. Nothing else is left out: a block must exit with status
-0 and print something, so that a reader sees what it did.
+reported with that reason and not run. A block that a test runs and checks is marked
+``<!-- run by: tests/PATH.py::TEST -->`` (see ``tests/docs_blocks.py``), and that test must
+exist and run it. Nothing else is left out: a block must exit with status 0 and print
+something, so that a reader sees what it did.
 """
 
 from __future__ import annotations
 
+import ast
+import json
 import os
-import re
 import subprocess
 import sys
-import textwrap
-from dataclasses import dataclass
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("**/*.md"))]
+from docs_blocks import BLOCKS, REPO, Block
+
 #: A block that runs longer than this is a block to cut down, not a test to wait for.
 BLOCK_TIMEOUT_S = 300
 
-_FENCE = re.compile(r"^(?P<indent>[ \t]*)```(?P<lang>[\w+-]*)[ \t]*$")
-_FRAGMENT = re.compile(r"^\s*<!--\s*fragment:\s*(?P<reason>.*?)\s*-->\s*$")
-
-
-@dataclass(frozen=True)
-class Block:
-    """One fenced block: where it is, its code, and why it is a fragment (``None``: it runs)."""
-
-    page: str
-    line: int
-    code: str
-    fragment: str | None
-
-    @property
-    def name(self) -> str:
-        return f"{self.page}:{self.line}"
-
-
-def python_blocks(path: Path) -> list[Block]:
-    """The ```python blocks of a Markdown page, dedented (a block may sit in a list item)."""
-    lines = path.read_text(encoding="utf-8").splitlines()
-    blocks: list[Block] = []
-    i = 0
-    while i < len(lines):
-        opening = _FENCE.match(lines[i])
-        if not opening:
-            i += 1
-            continue
-        end = next(j for j in range(i + 1, len(lines)) if lines[j].strip() == "```")
-        if opening["lang"] == "python":
-            before = next((lines[k] for k in range(i - 1, -1, -1) if lines[k].strip()), "")
-            marker = _FRAGMENT.match(before)
-            code = textwrap.dedent("\n".join(lines[i + 1 : end])) + "\n"
-            page = path.relative_to(REPO).as_posix()
-            blocks.append(Block(page, i + 1, code, marker["reason"] if marker else None))
-        i = end + 1
-    return blocks
-
-
-BLOCKS = [block for page in PAGES for block in python_blocks(page)]
-RUNNABLE = [block for block in BLOCKS if block.fragment is None]
+RUNNABLE = [block for block in BLOCKS if block.fragment is None and block.run_by is None]
 
 
 def test_the_pages_have_python_blocks_and_every_fragment_says_why() -> None:
-    assert len(RUNNABLE) >= 10, [b.name for b in RUNNABLE]
+    run = [b.name for b in BLOCKS if b.fragment is None]  # here or by the test that names them
+    assert len(run) >= 10, run
     fragments = {b.name: b.fragment for b in BLOCKS if b.fragment is not None}
     for name, reason in fragments.items():
         assert reason, f"{name}: a fragment marker needs its reason"
@@ -75,9 +41,70 @@ def test_the_pages_have_python_blocks_and_every_fragment_says_why() -> None:
     assert len(fragments) <= 4, fragments
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("block", RUNNABLE, ids=[b.name for b in RUNNABLE])
-def test_the_block_runs_as_pasted(block: Block, tmp_path: Path) -> None:
+def test_every_block_run_by_a_test_names_a_test_that_runs_it() -> None:
+    run_by = [block for block in BLOCKS if block.run_by is not None]
+    assert run_by, "no block is marked run by a test"
+    for block in run_by:
+        path, _, name = block.run_by.partition("::")
+        assert (REPO / path).is_file(), f"{block.name}: {path} does not exist"
+        tree = ast.parse((REPO / path).read_text(encoding="utf-8"))
+        tests = {node.name: node for node in ast.walk(tree) if isinstance(node, ast.FunctionDef)}
+        assert name in tests, f"{block.name}: {path} has no test {name!r}"
+        calls = [
+            node
+            for node in ast.walk(tests[name])
+            if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "blocks_run_by"
+        ]
+        assert any(isinstance(call.args[0], ast.Constant) and call.args[0].value == block.run_by for call in calls), (
+            f"{block.name}: {block.run_by} does not call blocks_run_by({block.run_by!r})"
+        )
+
+
+#: Third-party libraries the blocks import, loaded once by the process that forks each block's
+#: process. Never the project's own packages: a block imports those itself, as pasted.
+PRELOAD = (
+    "numpy", "scipy.stats", "scipy.spatial", "numba", "matplotlib.pyplot", "gymnasium", "pettingzoo",
+    "igraph", "torch", "tensordict", "torchrl.envs", "torchrl.modules", "tqdm",
+)  # fmt: skip
+
+#: Forks one fresh process per block from a process that has imported only ``PRELOAD``: the
+#: block's own imports of the project run in its process, as they would for a reader (their
+#: side effects, such as registering the env ids, included), and the seconds that torch and
+#: its neighbours take to import are paid once per test session instead of once per block.
+_FORK_SERVER = r"""
+import importlib, json, os, runpy, signal, sys, traceback
+for name in json.loads(sys.argv[1]):
+    importlib.import_module(name)
+print("ready", flush=True)
+for line in sys.stdin:
+    script, folder, out, err, timeout = json.loads(line)
+    pid = os.fork()
+    if pid == 0:
+        os.setsid()
+        os.chdir(folder)
+        for fd, name in ((1, out), (2, err)):
+            os.dup2(os.open(name, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644), fd)
+        sys.stdin = open(os.devnull)
+        sys.argv, sys.path[0] = [script], os.path.dirname(script)
+        signal.alarm(timeout)
+        code = 0
+        try:
+            runpy.run_path(script, run_name="__main__")
+        except SystemExit as exit:
+            code = exit.code if isinstance(exit.code, int) else (0 if exit.code is None else 1)
+        except BaseException:
+            traceback.print_exc()
+            code = 1
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    _, status = os.waitpid(pid, 0)
+    print(os.waitstatus_to_exitcode(status), flush=True)
+"""
+
+
+@pytest.fixture(scope="module")
+def fork_server() -> Iterator[subprocess.Popen[str]]:
     env = {
         **os.environ,
         # This checkout, whatever the environment's install of spin-bench points at.
@@ -85,15 +112,33 @@ def test_the_block_runs_as_pasted(block: Block, tmp_path: Path) -> None:
         "OMP_NUM_THREADS": "1",
         "MPLBACKEND": "Agg",
     }
+    server = subprocess.Popen(
+        [sys.executable, "-c", _FORK_SERVER, json.dumps(PRELOAD)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        env=env,
+        text=True,
+        cwd="/",
+    )
+    assert server.stdout is not None and server.stdout.readline().strip() == "ready"
+    yield server
+    server.kill()
+    server.wait()
+
+
+@pytest.mark.slow
+@pytest.mark.xdist_group("docs_blocks")  # one fork server, on one worker
+@pytest.mark.parametrize("block", RUNNABLE, ids=[b.name for b in RUNNABLE])
+def test_the_block_runs_as_pasted(block: Block, tmp_path: Path, fork_server: subprocess.Popen[str]) -> None:
+    folder = tmp_path / "run"
+    folder.mkdir()
     script = tmp_path / "example.py"
     script.write_text(block.code, encoding="utf-8")
-    done = subprocess.run(
-        [sys.executable, str(script)],
-        cwd=tmp_path,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=BLOCK_TIMEOUT_S,
-    )
-    assert done.returncode == 0, f"{block.name} failed:\n{done.stderr[-4000:]}"
-    assert done.stdout.strip(), f"{block.name} ran but printed nothing: print its result"
+    assert fork_server.stdin is not None and fork_server.stdout is not None
+    out, err = tmp_path / "stdout.txt", tmp_path / "stderr.txt"
+    fork_server.stdin.write(json.dumps([str(script), str(folder), str(out), str(err), BLOCK_TIMEOUT_S]) + "\n")
+    fork_server.stdin.flush()
+    status = int(fork_server.stdout.readline())
+    stdout, stderr = out.read_text(encoding="utf-8"), err.read_text(encoding="utf-8")
+    assert status == 0, f"{block.name} failed with status {status}:\n{stderr[-4000:]}"
+    assert stdout.strip(), f"{block.name} ran but printed nothing: print its result"

@@ -10,7 +10,8 @@
    folder's lock, or anything else the evaluator holds open, never reaches the policy);
 3. limits (:class:`PolicyLimits`): address space (``RLIMIT_AS``: this many bytes on top of what
    the process already maps when it is forked), CPU seconds (``RLIMIT_CPU``, for the
-   process's life; the host is replaced once it has used half) and, for a user other than
+   process's life, and one more for a process that ignores ``SIGXCPU``; the host is replaced
+   once it has used half) and, for a user other than
    root, the number of processes (``RLIMIT_NPROC``, counted over the whole user: the tasks it
    has now plus the allowance);
 4. numba's cache, ``TMPDIR`` and the working directory point into a private scratch folder;
@@ -205,7 +206,9 @@ def confine(limits: PolicyLimits, scratch: str, keep_fds: set[int]) -> landlock.
     vm = _vm_size()
     resource.setrlimit(resource.RLIMIT_AS, (vm + limits.memory_bytes, vm + limits.memory_bytes))
     cpu = int(limits.cpu_seconds + 0.999)
-    resource.setrlimit(resource.RLIMIT_CPU, (cpu, cpu + 5))
+    # The soft limit sends SIGXCPU (which ends the process); one that ignores it is killed one
+    # CPU second later.
+    resource.setrlimit(resource.RLIMIT_CPU, (cpu, cpu + 1))
     if os.getuid() != 0:  # root is exempt from RLIMIT_NPROC whatever it is set to
         tasks = _user_tasks(os.getuid()) + limits.processes
         resource.setrlimit(resource.RLIMIT_NPROC, (tasks, tasks))

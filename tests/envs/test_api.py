@@ -18,22 +18,24 @@ from spin_envs.gym_view import CentralizedSwarmEnv
 from spin_envs.wrappers import CoordinateDropout, GaussianObservationNoise
 
 OBS_DIM = {"spin/Tracking-v0": 30, "spin/Coverage-v0": 46, "spin/MultiGoal-v0": 34}
+#: Episodes of SHORT steps (12 in the stress variants that set their own), and checkers run for CYCLES steps: past a truncation and its reset,
+#: and past the longest observation delay the faults have (a short episode is the same code).
+SHORT, CYCLES = 12, 30
 
 
 @pytest.mark.slow
 def test_parallel_api(env_id: str, stress: dict[str, float]) -> None:
-    env = spin_envs.make(env_id, **stress)
+    env = spin_envs.make(env_id, **{"max_cycles": SHORT, **stress})
     with warnings.catch_warnings():
         # The checker passes options={"options": 1}; the env ignores unknown keys with a warning.
         warnings.filterwarnings("ignore", message="ignoring unknown reset option")
-        # 130 cycles cross the 120-step truncation.
-        parallel_api_test(env, num_cycles=130)
+        parallel_api_test(env, num_cycles=CYCLES)
 
 
 @pytest.mark.slow
 @pytest.mark.filterwarnings("ignore:ignoring unknown reset option")
 def test_aec_api(env_id: str, stress: dict[str, float]) -> None:
-    api_test(parallel_to_aec(spin_envs.make(env_id, **stress)), num_cycles=60)
+    api_test(parallel_to_aec(spin_envs.make(env_id, **{"max_cycles": SHORT, **stress})), num_cycles=CYCLES)
 
 
 @pytest.mark.slow

@@ -173,11 +173,11 @@ def test_hangs_in_act_and_at_import_fail_only_their_own_cells(tmp_path: Path, mo
     )
     (modules / "hangs_on_import.py").write_text("import time\ntime.sleep(3600)\ndef make(env): pass\n")
     start = time.monotonic()
-    result, _ = sweep(tmp_path, [f"{sleepy}:make", "hangs_on_import:make"], timeout=6.0)
+    result, _ = sweep(tmp_path, [f"{sleepy}:make", "hangs_on_import:make"], timeout=3.0)
     assert time.monotonic() - start < 40
     assert [r["policy"] for r in result.records] == ["apf"]
     errors = errors_of(result)
-    assert "did not finish within the episode timeout of 6 s (stopped during " in errors[f"{sleepy}:make"]
+    assert "did not finish within the episode timeout of 3 s (stopped during " in errors[f"{sleepy}:make"]
     assert "stopped during the import of its module" in errors["hangs_on_import:make"]
 
 

@@ -140,7 +140,7 @@ def test_ray_backend_without_ray_names_the_extra(tmp_path: Path, monkeypatch: py
 
 @pytest.mark.slow
 @pytest.mark.xdist_group("ray")  # one Ray runtime at a time, on one worker
-def test_ray_backend_on_a_local_one_cpu_cluster(tmp_path: Path) -> None:
+def test_ray_backend_on_a_local_cluster(ray_runtime, tmp_path: Path) -> None:
     specs = SPECS[:4]
     via_ray = _sweep(tmp_path / "ray", specs, backend="ray", workers=1)
     assert _comparable(via_ray.records) == _comparable(_sweep(tmp_path / "local", specs).records)

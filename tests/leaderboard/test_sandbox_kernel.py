@@ -385,11 +385,11 @@ class Attack(Hold):
 
 @pytest.mark.xdist_group("ray")  # one Ray runtime at a time, on one worker
 def test_a_policy_on_ray_runs_in_the_same_confined_host(
-    tmp_path: Path, modules: Path, monkeypatch: pytest.MonkeyPatch
+    ray_runtime, ray_modules: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    name = attack(modules, "ray_attack", MEM_AND_SIGNALS)
-    # Ray's workers are started by its own daemons: they find the module through PYTHONPATH.
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(modules), os.environ.get("PYTHONPATH", "")]))
+    # Ray's workers find the module through their PYTHONPATH, which holds ray_modules.
+    monkeypatch.syspath_prepend(str(ray_modules))
+    name = attack(ray_modules, "ray_attack", MEM_AND_SIGNALS)
     specs = [EpisodeSpec("tracking", p, seed=0, steps=3) for p in ("apf", name)]
     result = run_sweep(
         specs,

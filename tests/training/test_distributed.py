@@ -53,18 +53,9 @@ def test_cli_refuses_workers_that_do_not_divide_the_copies(tmp_path: Path, capsy
     assert not (tmp_path / "run").exists()
 
 
-@pytest.fixture(scope="module")
-def local_ray():
-    import ray
-
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    yield ray
-    ray.shutdown()
-
-
 @pytest.mark.slow
 @pytest.mark.xdist_group("ray")  # one Ray runtime at a time, on one worker
-def test_ray_workers_collect_what_the_local_env_would(local_ray, tmp_path: Path) -> None:
+def test_ray_workers_collect_what_the_local_env_would(ray_runtime, tmp_path: Path) -> None:
     cfg = tiny_config(n_envs=4, max_cycles=20, minibatch_frames=20)
     env = BatchedSwarmEnv(cfg.scenario, n_envs=4, seed=cfg.train_seed_base, max_cycles=20, agent_credit=True)
     actor = make_actor(actor_net(env_info_of(env.template), 32, 2, 0.6))
@@ -84,7 +75,7 @@ def test_ray_workers_collect_what_the_local_env_would(local_ray, tmp_path: Path)
 
 @pytest.mark.slow
 @pytest.mark.xdist_group("ray")  # one Ray runtime at a time, on one worker
-def test_a_run_on_ray_workers_trains_and_resumes_locally(local_ray, tmp_path: Path) -> None:
+def test_a_run_on_ray_workers_trains_and_resumes_locally(ray_runtime, tmp_path: Path) -> None:
     cfg = tiny_config(iterations=2, n_envs=4, max_cycles=20, minibatch_frames=20)
     out = tmp_path / "run"
     summary = train(cfg, out, progress=False, backend="ray", workers=2)

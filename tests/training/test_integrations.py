@@ -15,6 +15,8 @@ import pytest
 
 import spin_envs
 
+from docs_blocks import blocks_run_by, exec_block
+
 
 def test_benchmarl_task_without_benchmarl_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "benchmarl", None)  # as if BenchMARL were not installed
@@ -24,7 +26,7 @@ def test_benchmarl_task_without_benchmarl_names_the_extra(monkeypatch):
 
 
 @pytest.mark.slow  # TorchRL's Gymnasium bindings take seconds to import
-def test_torchrl_gym_env_makes_and_rolls_out_a_registered_id():
+def test_torchrl_gym_env_makes_and_rolls_out_a_registered_id(tmp_path):
     from torchrl.envs import GymEnv
 
     env = GymEnv("spin/Tracking-v0")  # probes with frameskip=, which the config refuses in Python's words
@@ -32,6 +34,13 @@ def test_torchrl_gym_env_makes_and_rolls_out_a_registered_id():
     rollout = env.rollout(4)
     assert rollout.batch_size == (4,)
     assert rollout["next", "reward"].shape == (4, 1)
+    # The docs' block, as pasted: both stock wrappers, and the shapes it prints.
+    (block,) = blocks_run_by(
+        "tests/training/test_integrations.py::test_torchrl_gym_env_makes_and_rolls_out_a_registered_id"
+    )
+    names, printed = exec_block(block, tmp_path)
+    assert names["single"].rollout(5)["action"].shape == (5, 10, 5)
+    assert printed.strip().endswith("torch.Size([4, 5, 1])"), printed
 
 
 def test_unknown_config_fields_are_refused_in_pythons_words_too():
@@ -75,38 +84,23 @@ def test_render_takes_the_mode_that_rllib_passes():
 
 
 @pytest.mark.slow
-def test_rllib_ppo_with_one_shared_policy():
-    import ray
-    from ray.rllib.algorithms.ppo import PPOConfig
-    from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
-    from ray.tune.registry import register_env
-
-    register_env("spin_tracking", lambda cfg: ParallelPettingZooEnv(spin_envs.make("tracking", **cfg)))
-    # A Ray that another test started is reused, and left running.
-    started_here = not ray.is_initialized()
-    if started_here:
-        ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+@pytest.mark.xdist_group("ray")  # one Ray runtime at a time, on one worker
+def test_rllib_ppo_with_one_shared_policy(ray_runtime, tmp_path):
+    # The block joins the suite's Ray runtime (ignore_reinit_error), as it would join a user's.
+    (block,) = blocks_run_by("tests/training/test_integrations.py::test_rllib_ppo_with_one_shared_policy")
+    names, printed = exec_block(block, tmp_path)
+    algo = names["algo"]
     try:
-        config = (
-            PPOConfig()
-            .environment("spin_tracking", env_config={"n_agents": 4, "max_cycles": 25})
-            .multi_agent(policies={"shared"}, policy_mapping_fn=lambda agent_id, episode, **kwargs: "shared")
-            .env_runners(num_env_runners=0, rollout_fragment_length=50)
-            .training(train_batch_size_per_learner=200, minibatch_size=100, num_epochs=1)
-            .debugging(seed=0)
-        )
-        algo = config.build_algo()
         before = {k: np.array(v, copy=True) for k, v in algo.get_module("shared").get_state().items()}
-        result = algo.train()
+        result = algo.train()  # a second iteration, to see the weights move
         after = algo.get_module("shared").get_state()
-        algo.stop()
     finally:
-        if started_here:
-            ray.shutdown()
+        algo.stop()
+    assert np.isfinite(float(printed.strip().splitlines()[-1])), printed
     runners = result["env_runners"]
-    assert runners["num_env_steps_sampled_lifetime"] == 200
-    # One module serves all four agents: 4 x 200 agent steps, 8 episodes of 25 steps.
-    assert runners["num_module_steps_sampled_lifetime"] == {"shared": 800}
-    assert runners["num_episodes_lifetime"] == 8 and runners["episode_len_mean"] == 25
+    assert runners["num_env_steps_sampled_lifetime"] == 2 * 200
+    # One module serves all four agents: 4 x 200 agent steps per iteration, 8 episodes of 25 steps.
+    assert runners["num_module_steps_sampled_lifetime"] == {"shared": 2 * 800}
+    assert runners["num_episodes_lifetime"] == 2 * 8 and runners["episode_len_mean"] == 25
     assert np.isfinite(runners["episode_return_mean"]) and runners["episode_return_mean"] < 0
     assert any(not np.array_equal(before[k], np.asarray(after[k])) for k in before)
