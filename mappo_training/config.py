@@ -17,8 +17,8 @@ EVAL_SEEDS = (100, 101, 102, 103, 104)
 COVERAGE_CREDITS = ("difference", "centroid")
 
 #: Actor inputs beyond the env's observation (``TrainConfig.actor_features``): name → extra
-#: dimensions per agent (``networks.CentroidFeature`` builds ``"centroid"``;
-#: ``networks.NearestFirstTargets`` reorders the target slots for ``"nearest_first"``).
+#: dimensions per agent (``actor.CentroidFeature`` builds ``"centroid"``;
+#: ``actor.NearestFirstTargets`` reorders the target slots for ``"nearest_first"``).
 ACTOR_FEATURES = {"none": 0, "centroid": 2, "nearest_first": 0}
 
 #: The swarm sizes each shipped policy (``mappo_training/checkpoints/{scenario}.pt``) was validated on
@@ -130,8 +130,8 @@ class TrainConfig:
     actor_features: str = "none"
     """Inputs of the shared actor beyond the env's observation: ``"none"``; ``"centroid"``, the
     vector to the agent's Voronoi-cell centroid computed from the broadcast positions
-    (``networks.CentroidFeature``; the Coverage checkpoint uses it); or ``"nearest_first"``, the
-    observation's target slots reordered nearest first (``networks.NearestFirstTargets``; the
+    (``actor.CentroidFeature``; the Coverage checkpoint uses it); or ``"nearest_first"``, the
+    observation's target slots reordered nearest first (``actor.NearestFirstTargets``; the
     Multi-Goal checkpoint uses it, and :func:`scenario_defaults` makes it Multi-Goal's default)."""
 
     horizon_is_terminal: bool = True

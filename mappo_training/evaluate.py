@@ -59,7 +59,7 @@ def run_episodes(
 
 def evaluate_net(net: torch.nn.Module, scenario: str, seeds: tuple[int, ...], **overrides: Any) -> dict[str, Any]:
     """Evaluate an actor net (``obs → (loc, scale)``) with its mean action."""
-    from mappo_training.networks import deterministic_action
+    from mappo_training.actor import deterministic_action
 
     def act(obs: NDArray[np.float32]) -> NDArray[np.float32]:
         with torch.no_grad():

@@ -24,6 +24,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from mappo_training.actor import actor_net, deterministic_action
 from mappo_training.checkpoint import (
     CheckpointError,
     OutOfRangeWarning,
@@ -34,7 +35,6 @@ from mappo_training.checkpoint import (
     validated_range,
 )
 from mappo_training.config import TrainConfig
-from mappo_training.networks import actor_net, deterministic_action
 from spin_policies.base import PolicyContext, checked_observations, stack_observations, to_action_dict
 
 __all__ = ["MappoPolicy", "MappoPolicyConfig", "OutOfRangeWarning", "shipped_checkpoint"]

@@ -78,7 +78,8 @@ def test_ray_workers_collect_what_the_local_env_would(ray_runtime, tmp_path: Pat
 def test_a_run_on_ray_workers_trains_and_resumes_locally(ray_runtime, tmp_path: Path) -> None:
     cfg = tiny_config(iterations=2, n_envs=4, max_cycles=20, minibatch_frames=20)
     out = tmp_path / "run"
-    summary = train(cfg, out, progress=False, backend="ray", workers=2)
+    # One Ray worker: the test above checks what two shards collect.
+    summary = train(cfg, out, progress=False, backend="ray", workers=1)
     assert summary["iteration"] == 2 and summary["frames"] == 2 * 4 * 20
     assert np.isfinite(summary["eval"]["final_mean"])
     more = train(cfg.replace(total_frames=3 * 4 * 20), out, resume=True, progress=False)
