@@ -94,8 +94,9 @@ def step_world(positions: FloatArray, velocities: FloatArray, actions: FloatArra
     )  # fmt: skip
     if cfg.exclusion == "sequential":
         kernels.exclusion_sequential(
-            positions, velocities, cfg.min_distance, cfg.push_velocity_factor, cfg.arena_size, cfg.exclusion_sweeps
-        )
+            positions, velocities, cfg.min_distance, cfg.push_velocity_factor, cfg.arena_size, cfg.exclusion_sweeps,
+            kernels.grid_for(positions.shape[1]),
+        )  # fmt: skip
     else:
         kernels.exclusion_vectorized(
             positions, velocities, cfg.min_distance, cfg.push_velocity_factor, cfg.arena_size, cfg.wall_bounce,
@@ -120,7 +121,7 @@ def peers(
     e, n = positions.shape[0], positions.shape[1]
     index = np.empty((e, n, k), np.int64)
     mask = np.empty((e, n, k), np.bool_)
-    kernels.nearest_peers(positions, radius, k, cfg.arena_size, index, mask)
+    kernels.nearest_peers(positions, radius, k, cfg.arena_size, index, mask, kernels.grid_for(n))
     return index, mask
 
 
@@ -151,7 +152,9 @@ def observe(
     e, n, m = positions.shape[0], positions.shape[1], targets.shape[1]
     obs = np.empty((e, n, obs_dim(m, cfg.k_max)), np.float32) if out is None else out
     offsets = _NO_SHIFT if shift is None else np.ascontiguousarray(shift, dtype=np.float64)
-    kernels.observe(positions, velocities, targets, cfg.sense_radius, cfg.k_max, cfg.arena_size, offsets, obs)
+    kernels.observe(
+        positions, velocities, targets, cfg.sense_radius, cfg.k_max, cfg.arena_size, offsets, obs, kernels.grid_for(n)
+    )
     return obs
 
 
@@ -217,7 +220,7 @@ def nearest_peers(
     side = float(x.max(initial=0.0)) + 1.0 if arena_size is None else float(arena_size)
     index = np.empty((1, x.shape[1], k), np.int64)
     mask = np.empty((1, x.shape[1], k), np.bool_)
-    kernels.nearest_peers(x, float(radius), int(k), side, index, mask)
+    kernels.nearest_peers(x, float(radius), int(k), side, index, mask, kernels.grid_for(x.shape[1]))
     return index[0].astype(np.intp), mask[0]
 
 

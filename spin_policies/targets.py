@@ -157,7 +157,27 @@ def _dense_anchor_ranking(x: FloatArray, anchors: FloatArray) -> IntArray:  # pr
             dx, dy = anchors[j, 0] - x[i, 0], anchors[j, 1] - x[i, 1]
             best = min(best, math.sqrt(dx * dx + dy * dy))
         gap[j] = best
-    return np.argsort(-gap, kind="mergesort")  # mergesort is numba's stable sort
+    return stable_argsort(-gap)
+
+
+@numba.njit(cache=True, nogil=True)
+def stable_argsort(keys: FloatArray) -> IntArray:  # pragma: no cover - compiled
+    """``np.argsort(keys, kind="stable")`` of a short ``(M,)`` array, by insertion: ``(M,)`` int64.
+
+    Ascending, equal keys in index order, NaN last (as numpy sorts them). numba's own stable
+    sort (a mergesort) takes seconds to compile, more than a whole run of small swarms spends
+    sorting a handful of anchors.
+    """
+    order = np.empty(len(keys), np.int64)
+    for j in range(len(keys)):
+        key = keys[j]
+        q = j
+        # Move the earlier entries with a larger key (or a NaN, when this key is not one) right.
+        while q > 0 and (keys[order[q - 1]] > key or (math.isnan(keys[order[q - 1]]) and not math.isnan(key))):
+            order[q] = order[q - 1]
+            q -= 1
+        order[q] = j
+    return order
 
 
 def ranked_anchor_indices(positions: FloatArray, anchors: FloatArray) -> IntArray:

@@ -144,6 +144,24 @@ def _warm_up(specs: Sequence[EpisodeSpec]) -> None:
             pass
 
 
+def _compile_order(specs: Sequence[EpisodeSpec]) -> list[EpisodeSpec]:
+    """``specs`` with the first episode of every (scenario, policy) first, then the rest, each in order.
+
+    A worker's first episode of a policy compiles that policy's kernels (a scenario's own
+    kernels with it). In the sweep's order the workers would all start on the same policy
+    and compile the same kernels at once; first episodes of different policies on different
+    workers compile them side by side, and the later episodes load them from numba's cache.
+    """
+    seen: set[tuple[str, str]] = set()
+    first: list[EpisodeSpec] = []
+    rest: list[EpisodeSpec] = []
+    for spec in specs:
+        cell = (spec.scenario, spec.policy)
+        (rest if cell in seen else first).append(spec)
+        seen.add(cell)
+    return first + rest
+
+
 class _Reuse:
     """The stored records of a sweep's specs, and which of them may be reused."""
 
@@ -337,7 +355,7 @@ def run_sweep(
             if todo or probes:
                 _warm_up(unique)
             with WorkerPool(max(workers, 1), _safe_run, episode_timeout) as pool:
-                for spec in todo:
+                for spec in _compile_order(todo):
                     pool.submit(spec, spec, episode_timeout, limits)
                 while probes or pool.pending:
                     waits = [x for h in probes.values() for x in (h.conn, h.process.sentinel)] + pool.waitables()

@@ -8,7 +8,9 @@ the plain Python loops in ``tests/envs``, so results are reproducible bit for bi
 Neighbourhoods: small swarms (``N <= DENSE_MAX``) scan every pair; larger ones bin agents
 into a uniform grid of cells at least one query radius wide (a counting sort, linear in
 ``N``) and scan the 3 × 3 cells around each agent. Both give the same result: every
-neighbour search breaks ties by agent index.
+neighbour search breaks ties by agent index. The sequential exclusion and the peer search
+take the choice as their ``grid`` argument (:func:`~spin_envs.kernels.grid.grid_for`), so
+that a run of small swarms compiles them without the grid's code.
 
 Modules: :mod:`~spin_envs.kernels.grid` (the cell grid and the compile settings),
 :mod:`~spin_envs.kernels.motion` (velocity update, wall bounce, the vectorized exclusion),
@@ -34,7 +36,7 @@ from spin_envs.kernels.faults import (
     survivor_mean,
     zero_failed,
 )
-from spin_envs.kernels.grid import DENSE_MAX
+from spin_envs.kernels.grid import DENSE_MAX, grid_for
 from spin_envs.kernels.motion import exclusion_vectorized, integrate
 from spin_envs.kernels.observe import nearest_peers, observe
 from spin_envs.kernels.parallel import available_threads, current_threads, nearest_two, resolve_threads, using_threads
@@ -44,6 +46,7 @@ from spin_envs.kernels.stress import stress_observations
 
 __all__ = [
     "DENSE_MAX",
+    "grid_for",
     "NEVER",
     "PUSH_TOLERANCE",
     "action_status",

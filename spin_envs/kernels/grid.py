@@ -14,6 +14,17 @@ import numpy as np
 #: Up to this many agents a copy scans all pairs; above it, a grid of cells.
 DENSE_MAX = 64
 
+
+def grid_for(n_agents: int) -> bool | None:
+    """The ``grid`` argument of the pair kernels for copies of ``n_agents``: ``None`` up to :data:`DENSE_MAX`.
+
+    ``None`` (scan every pair) and ``True`` (a grid of cells) give the same result. ``None``
+    is its own type to numba, which then compiles the kernel without the grid's code: a run
+    of small swarms never compiles it.
+    """
+    return None if n_agents <= DENSE_MAX else True
+
+
 jit = numba.njit(cache=True, nogil=True)
 #: Small helpers of the inner loops are inlined at numba's level, not left to LLVM.
 inline = numba.njit(cache=True, nogil=True, inline="always")

@@ -1,10 +1,10 @@
-"""Peer search and observations of every copy: dense scans for small swarms, the cell grid above."""
+"""Peer search and observations of every copy: a scan of every pair, or a cell grid (for large swarms)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from spin_envs.kernels.grid import DENSE_MAX, build_grid, inline, jit
+from spin_envs.kernels.grid import build_grid, inline, jit
 
 
 @inline
@@ -56,21 +56,9 @@ def _rank(d2s, js, count, a):  # pragma: no cover - compiled
     return rank
 
 
-@inline
-def _gather(p, i, r2, d2s, js, cx, cy, start, members, width, sorted_xy):  # pragma: no cover - compiled
-    """Peers of agent ``i`` within ``√r2``: every agent for a small copy (``width == 0``), else the grid's 3 × 3 cells."""
-    if width == 0:
-        return _gather_dense(p, i, r2, d2s, js)
-    return _gather_grid(p, i, r2, d2s, js, cx, cy, start, members, width, sorted_xy)
-
-
 @jit
-def _grid_or_none(p, radius, side):  # pragma: no cover - compiled
-    """The cell grid of a large copy with its positions in cell order ``(N, 2)``, or an empty one
-    (``width == 0``) when every pair is scanned."""
-    if p.shape[0] <= DENSE_MAX:
-        empty = np.empty(0, np.int64)
-        return empty, empty, empty, empty, 0, np.empty((0, 2))
+def _cell_grid(p, radius, side):  # pragma: no cover - compiled
+    """The cell grid of one copy ``p`` ``(N, 2)``, with its positions in cell order ``(N, 2)``."""
     cx, cy, start, members, width = build_grid(p, radius, side)
     # Positions in cell order, so that the scan of a row of cells reads memory in sequence.
     sorted_xy = np.empty((p.shape[0], 2))
@@ -81,13 +69,16 @@ def _grid_or_none(p, radius, side):  # pragma: no cover - compiled
 
 
 @jit
-def nearest_peers(pos, radius, k, side, index, mask):  # pragma: no cover - compiled
+def nearest_peers(pos, radius, k, side, index, mask, grid=None):  # pragma: no cover - compiled
     """The ``k`` nearest peers of every agent within ``radius`` (inclusive), nearest first, ties by index.
 
     Args:
         pos: ``(E, N, 2)`` positions.
         index: ``(E, N, k)`` int64 output, peer indices (0 in empty slots).
         mask: ``(E, N, k)`` bool output, True where the slot holds a peer.
+        grid: ``None`` scans every pair; anything else searches a cell grid (the same result,
+            faster for large swarms; see :func:`~spin_envs.kernels.grid.grid_for`). ``None``
+            is a type to numba, so the dense kernel compiles without the grid's code.
     """
     n = pos.shape[1]
     r2 = radius * radius
@@ -99,9 +90,13 @@ def nearest_peers(pos, radius, k, side, index, mask):  # pragma: no cover - comp
         return
     for e in range(pos.shape[0]):
         p = pos[e]
-        cx, cy, start, members, width, sorted_xy = _grid_or_none(p, radius, side)
+        if grid is not None:
+            cx, cy, start, members, width, sorted_xy = _cell_grid(p, radius, side)
         for i in range(n):
-            count = _gather(p, i, r2, d2s, js, cx, cy, start, members, width, sorted_xy)
+            if grid is None:
+                count = _gather_dense(p, i, r2, d2s, js)
+            else:
+                count = _gather_grid(p, i, r2, d2s, js, cx, cy, start, members, width, sorted_xy)
             for a in range(count):
                 rank = _rank(d2s, js, count, a)
                 if rank < k:
@@ -110,7 +105,7 @@ def nearest_peers(pos, radius, k, side, index, mask):  # pragma: no cover - comp
 
 
 @jit
-def observe(pos, vel, tgt, radius, k, side, shift, obs):  # pragma: no cover - compiled
+def observe(pos, vel, tgt, radius, k, side, shift, obs, grid=None):  # pragma: no cover - compiled
     """Write observations ``(E, N, 4 + 2M + 3k)`` float32 of every copy.
 
     Layout per agent: own position (2), own velocity (2), targets relative to the agent
@@ -122,6 +117,8 @@ def observe(pos, vel, tgt, radius, k, side, shift, obs):  # pragma: no cover - c
             peers (byzantine agents), or an empty ``(0, 0, 2)`` array for none. Peers are
             still chosen and ranked by true distance; a shifted relative position is clipped
             into ``[−2·side, 2·side]`` (the observation space).
+        grid: ``None`` scans every pair for peers, anything else a cell grid (as in
+            :func:`nearest_peers`).
     """
     n, m = pos.shape[1], tgt.shape[1]
     t_end = 4 + 2 * m
@@ -132,7 +129,8 @@ def observe(pos, vel, tgt, radius, k, side, shift, obs):  # pragma: no cover - c
     bound = 2.0 * side
     for e in range(pos.shape[0]):
         p = pos[e]
-        cx, cy, start, members, width, sorted_xy = _grid_or_none(p, radius, side)
+        if grid is not None:
+            cx, cy, start, members, width, sorted_xy = _cell_grid(p, radius, side)
         out = obs[e]
         for i in range(n):
             row = out[i]  # one agent's row: 1-d indexing in the loops below
@@ -147,7 +145,10 @@ def observe(pos, vel, tgt, radius, k, side, shift, obs):  # pragma: no cover - c
             row[t_end:] = 0.0
             if k == 0:
                 continue
-            count = _gather(p, i, r2, d2s, js, cx, cy, start, members, width, sorted_xy)
+            if grid is None:
+                count = _gather_dense(p, i, r2, d2s, js)
+            else:
+                count = _gather_grid(p, i, r2, d2s, js, cx, cy, start, members, width, sorted_xy)
             for a in range(count):
                 rank = _rank(d2s, js, count, a)
                 if rank < k:

@@ -179,28 +179,28 @@ def _vectorized_chunks(pos, vel, gap, factor, side, wall_bounce, sweeps, chunks)
 
 
 @pjit
-def _sequential_chunks(pos, vel, gap, factor, side, sweeps, chunks):  # pragma: no cover
+def _sequential_chunks(pos, vel, gap, factor, side, sweeps, grid, chunks):  # pragma: no cover
     e = pos.shape[0]
     for c in prange(chunks):
         lo, hi = c * e // chunks, (c + 1) * e // chunks
-        sequential.exclusion_sequential(pos[lo:hi], vel[lo:hi], gap, factor, side, sweeps)
+        sequential.exclusion_sequential(pos[lo:hi], vel[lo:hi], gap, factor, side, sweeps, grid)
 
 
 @pjit
-def _peers_chunks(pos, radius, k, side, index, mask, chunks):  # pragma: no cover
+def _peers_chunks(pos, radius, k, side, index, mask, grid, chunks):  # pragma: no cover
     e = pos.shape[0]
     for c in prange(chunks):
         lo, hi = c * e // chunks, (c + 1) * e // chunks
-        serial_nearest_peers(pos[lo:hi], radius, k, side, index[lo:hi], mask[lo:hi])
+        serial_nearest_peers(pos[lo:hi], radius, k, side, index[lo:hi], mask[lo:hi], grid)
 
 
 @pjit
-def _observe_chunks(pos, vel, tgt, radius, k, side, shift, obs, chunks):  # pragma: no cover
+def _observe_chunks(pos, vel, tgt, radius, k, side, shift, obs, grid, chunks):  # pragma: no cover
     e = pos.shape[0]
     for c in prange(chunks):
         lo, hi = c * e // chunks, (c + 1) * e // chunks
         # An empty shift (no liar, shape (0, 0, 2)) stays empty in every chunk.
-        serial_observe(pos[lo:hi], vel[lo:hi], tgt[lo:hi], radius, k, side, shift[lo:hi], obs[lo:hi])
+        serial_observe(pos[lo:hi], vel[lo:hi], tgt[lo:hi], radius, k, side, shift[lo:hi], obs[lo:hi], grid)
 
 
 @pjit
@@ -280,7 +280,7 @@ def _threaded(
     return run
 
 
-def _finite_side(pos: Any, vel: Any, gap: float, factor: float, side: float, sweeps: int) -> bool:
+def _finite_side(pos: Any, vel: Any, gap: float, factor: float, side: float, sweeps: int, grid: Any = None) -> bool:
     return bool(0.0 < side < np.inf)
 
 

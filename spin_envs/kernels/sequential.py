@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from spin_envs.kernels.grid import DENSE_MAX, inline, insert_sorted, jit
+from spin_envs.kernels.grid import inline, insert_sorted, jit
 
 #: The prototype's rounding slack: a just-separated pair (4 − 1e−15) is not pushed again.
 PUSH_TOLERANCE = 1e-6
@@ -234,7 +234,7 @@ def _sequential_grid(x, v, gap, limit, factor, side, sweeps):  # pragma: no cove
 
 
 @jit
-def exclusion_sequential(pos, vel, gap, factor, side, sweeps):  # pragma: no cover - compiled
+def exclusion_sequential(pos, vel, gap, factor, side, sweeps, grid=None):  # pragma: no cover - compiled
     """The prototype's body exclusion on every copy, in place.
 
     Up to ``sweeps`` sweeps over the pairs ``a < b`` in index order; a pair closer than
@@ -246,6 +246,8 @@ def exclusion_sequential(pos, vel, gap, factor, side, sweeps):  # pragma: no cov
         pos: ``(E, N, 2)``, updated in place.
         vel: ``(E, N, 2)``, updated in place.
         side: The arena's side, finite and > 0 (the grid's cells are sized from it).
+        grid: ``None`` scans every pair, anything else finds the near pairs in a cell grid
+            (the same pushes in the same order; see :func:`~spin_envs.kernels.grid.grid_for`).
     """
     if not 0.0 < side < np.inf:
         raise ValueError("exclusion_sequential: side must be finite and > 0")
@@ -254,7 +256,7 @@ def exclusion_sequential(pos, vel, gap, factor, side, sweeps):  # pragma: no cov
         return
     limit = gap - PUSH_TOLERANCE
     for e in range(pos.shape[0]):
-        if n <= DENSE_MAX:
+        if grid is None:
             _sequential_dense(pos[e], vel[e], gap, limit, factor, side, sweeps)
         else:
             _sequential_grid(pos[e], vel[e], gap, limit, factor, side, sweeps)

@@ -1,4 +1,5 @@
-"""Exact ties in the auction baselines: the lower agent index wins, in both CBBA variants.
+"""Exact ties in the auction baselines: the lower agent index wins, in both CBBA variants; and
+the compiled stable sort SPIN ranks its anchors with, against numpy's.
 
 Random positions never tie, so these place agents as mirror images about a slot: both are
 at exactly the same distance from it (integer coordinates, so the float distances are equal too).
@@ -8,10 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 import spin_envs
 from spin_policies.base import PolicyContext
 from spin_policies.cbba import CbbaPolicy, LocalCbbaPolicy, auction_assign
+from spin_policies.targets import stable_argsort
 
 TARGET = np.array([[50.0, 50.0]])  # Tracking's slot 0 is at (59, 50), 9 to the target's right
 
@@ -69,3 +73,20 @@ def test_local_tie_is_settled_through_a_relay() -> None:
     mirrored = [[59.0, 42.0], [70.0, 50.0], [59.0, 58.0]]  # agent 0 below: it still wins slot 0
     assert assignment(LocalCbbaPolicy(context(3)), mirrored)[0] == 0
     assert assignment(CbbaPolicy(context(3)), positions)[0] == 0
+
+
+@given(
+    st.lists(
+        st.sampled_from([0.0, -0.0, 1.0, -1.0, 2.5, np.inf, -np.inf, np.nan]) | st.floats(-5, 5, width=32),
+        min_size=0,
+        max_size=40,
+    )
+)
+def test_the_compiled_stable_argsort_is_numpys_stable_argsort(values: list[float]) -> None:
+    keys = np.array(values, dtype=np.float64)
+    np.testing.assert_array_equal(stable_argsort(keys), np.argsort(keys, kind="stable"))
+
+
+def test_the_compiled_stable_argsort_keeps_equal_keys_in_index_order_and_nans_last() -> None:
+    keys = np.array([3.0, np.nan, 1.0, 3.0, -0.0, 0.0, np.nan, 1.0])
+    assert stable_argsort(keys).tolist() == [4, 5, 2, 7, 0, 3, 1, 6]
