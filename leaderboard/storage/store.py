@@ -22,9 +22,11 @@ from typing import Any, Literal, NamedTuple, overload
 
 import numpy as np
 
+from leaderboard.methods import METHODS
+
 __all__ = [
     "DEFAULT_GROUP_BY", "KEY_FIELDS", "CorruptRecordError", "EpisodeKey", "LoadResult",
-    "VOLATILE_FIELDS", "ResultStore", "current_records", "differing_fields", "episode_key",
+    "VOLATILE_FIELDS", "ResultStore", "current_records", "differing_fields", "episode_key", "table_order",
 ]  # fmt: skip
 
 KEY_FIELDS: tuple[str, ...] = (
@@ -301,8 +303,29 @@ def differing_fields(a: Mapping[str, Any], b: Mapping[str, Any], ignore: Iterabl
     return sorted(k for k in set(a) | set(b) if k not in skip and a.get(k) != b.get(k))
 
 
+def table_order(record: Mapping[str, Any]) -> tuple[Any, ...]:
+    """The sort key of a record in the tables: the built-in methods in the registry's order, then
+    third-party policies by name; within a method by variant, coupling, N, noise, dropout, seed.
+
+    Episodes finish in any order on several workers, so a results file's lines are in no
+    particular order; this key makes the rows (and their order) the same from any file.
+    """
+    policy = str(record.get("policy"))
+    rank = list(METHODS).index(policy) if policy in METHODS else len(METHODS)
+    return (
+        rank,
+        policy if rank == len(METHODS) else "",
+        str(record.get("variant") or ""),
+        str(record.get("coupling") or ""),
+        int(record.get("n_agents") or 0),
+        float(record.get("noise_sigma") or 0.0),
+        float(record.get("dropout_rate") or 0.0),
+        int(record.get("seed") or 0),
+    )
+
+
 def current_records(records: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """The records a table shows, of a results file's lines in the order they were written.
+    """The records a table shows, in :func:`table_order`.
 
     One record per episode key, the last written (a rerun appends, it never rewrites); and
     of each (policy, scenario, variant) only the records with the fingerprint of its latest
@@ -317,8 +340,9 @@ def current_records(records: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]
     fingerprint: dict[tuple[Any, ...], Any] = {}
     for record in latest.values():
         fingerprint[(record.get("policy"), record.get("scenario"), record.get("variant"))] = record.get("fingerprint")
-    return [
+    chosen = [
         r
         for r in latest.values()
         if r.get("fingerprint") == fingerprint[(r.get("policy"), r.get("scenario"), r.get("variant"))]
     ]
+    return sorted(chosen, key=table_order)

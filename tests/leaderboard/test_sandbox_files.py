@@ -106,7 +106,39 @@ def test_the_site_copies_no_symlink_and_shows_only_the_current_records(tmp_path:
 def test_current_records_keep_the_last_line_of_each_episode() -> None:
     base = {"scenario": "tracking", "policy": "p:make", "n_agents": 10, "seed": 0, "steps": 3, "fingerprint": "a"}
     lines = [{**base, "final": 1.0}, {**base, "seed": 1, "final": 2.0}, {**base, "final": 3.0}]
-    assert [(r["seed"], r["final"]) for r in current_records(lines)] == [(1, 2.0), (0, 3.0)]
+    assert [(r["seed"], r["final"]) for r in current_records(lines)] == [(0, 3.0), (1, 2.0)]
+
+
+def test_current_records_come_in_the_tables_order_whatever_order_the_lines_are_in() -> None:
+    def line(policy: str, seed: int, **extra: object) -> dict[str, object]:
+        return {
+            "scenario": "tracking",
+            "policy": policy,
+            "n_agents": 10,
+            "seed": seed,
+            "steps": 3,
+            "fingerprint": "a",
+            **extra,
+        }
+
+    # Built-ins in the registry's order (spin, apf, cbba, …), then third-party policies by name;
+    # within a method by variant, coupling, N, noise, dropout and seed.
+    want = [
+        line("spin", 0),
+        line("spin", 0, coupling="interference"),
+        line("apf", 0, n_agents=10),
+        line("apf", 0, n_agents=10, noise_sigma=1.0),
+        line("apf", 1, n_agents=10, noise_sigma=1.0),
+        line("apf", 0, n_agents=25),
+        line("cbba", 0),
+        line("a_team:make", 0),
+        line("z_team:make", 0),
+    ]
+    for shift in range(len(want)):
+        got = current_records(want[shift:][::-1] + want[:shift])
+        assert [(r["policy"], r.get("coupling"), r["n_agents"], r.get("noise_sigma"), r["seed"]) for r in got] == [
+            (r["policy"], r.get("coupling"), r["n_agents"], r.get("noise_sigma"), r["seed"]) for r in want
+        ]
 
 
 # ----------------------------------------------------------------------------- the resume fingerprint
