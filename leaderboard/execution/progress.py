@@ -21,7 +21,7 @@ __all__ = ["COMPILE_NOTICE", "EpisodeBar", "compile_notice"]
 #: Said before the first episode when the world's kernels are not in numba's cache.
 COMPILE_NOTICE = (
     "compiling the world's and the policies' kernels (once: numba caches them for later runs); "
-    "the first episodes wait for it, up to a minute"
+    "the first episodes wait for it, some seconds per policy"
 )
 
 
