@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import math
 import sys
 from pathlib import Path
 
@@ -65,3 +67,23 @@ def test_a_mistyped_scenario_names_the_closest(tmp_path: Path, capsys: pytest.Ca
     with pytest.raises(SystemExit):
         _scenario("trackin", tmp_path)
     assert capsys.readouterr().err.strip().endswith("or module:id. Did you mean 'tracking'?")
+
+
+@pytest.mark.slow
+def test_a_scenario_of_ones_own_trains_and_its_run_records_it(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from mappo_training.cli import main
+
+    monkeypatch.chdir(USER_DIR)
+    monkeypatch.setattr(sys, "path", list(sys.path))
+    monkeypatch.delitem(sys.modules, "user_scenario", raising=False)
+    out = tmp_path / "ring"
+    tiny = ["--set", "n_envs=2", "--set", "max_cycles=16", "--set", "minibatch_frames=32", "--no-progress"]
+    try:
+        assert main(["--scenario", "user_scenario:user/Ring-v0", "--out", str(out), "--frames", "96", *tiny]) == 0
+    finally:
+        spin_envs.deregister("user/Ring-v0")
+        sys.modules.pop("user_scenario", None)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["scenario"] == "ring" and summary["frames"] == 96 and summary["iteration"] == 3
+    assert all(math.isfinite(summary["eval"][k]) for k in ("final_mean", "initial_mean"))
+    assert (out / "checkpoint.pt").is_file()
