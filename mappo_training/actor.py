@@ -152,14 +152,13 @@ class SharedMLP(nn.Module):
     ``params.<layer>.weight`` as in a shared-parameter ``MultiAgentMLP``.
     """
 
-    def __init__(self, in_features: int, out_features: int, depth: int, cells: int, n_agents: int) -> None:
+    def __init__(self, in_features: int, out_features: int, depth: int, cells: int) -> None:
         super().__init__()
         sizes = [in_features, *[cells] * depth]
         layers: list[nn.Module] = []
         for a, b in zip(sizes[:-1], sizes[1:], strict=True):
             layers += [nn.Linear(a, b), nn.Tanh()]
         self.params = nn.Sequential(*layers, nn.Linear(sizes[-1], out_features))
-        self.n_agents = n_agents
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.params(x)
@@ -207,7 +206,7 @@ def actor_net(
     return nn.Sequential(
         *front,
         FixedScale(*observation_scaling(env_info, features)),
-        SharedMLP(env_info["obs_dim"] + ACTOR_FEATURES[features], 2 * 5, depth, cells, n),
+        SharedMLP(env_info["obs_dim"] + ACTOR_FEATURES[features], 2 * 5, depth, cells),
         GaussianHead(initial_scale),
     )
 
