@@ -3,19 +3,37 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 import torch
+from tensordict import TensorDictBase
 
-from mappo_training import cli
+from mappo_training import cli, trainer
 from mappo_training.batched_env import BatchedSwarmEnv
 from mappo_training.distributed import _shard_env, check_backend, make_collector, shard_spec
 from mappo_training.networks import actor_net, env_info_of, make_actor
 from mappo_training.trainer import train
 
 from .conftest import tiny_config
+
+
+class _Recorded:
+    """A collector whose batches are also appended (cloned) to ``into``; everything else is ``inner``'s."""
+
+    def __init__(self, inner: Any, into: list[TensorDictBase]) -> None:
+        self._inner, self._into = inner, into
+
+    def __iter__(self) -> Iterator[TensorDictBase]:
+        for batch in self._inner:
+            self._into.append(batch.clone())
+            yield batch
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._inner, name)
 
 
 def _starts(env: BatchedSwarmEnv, rounds: int) -> list[np.ndarray]:
@@ -55,34 +73,40 @@ def test_cli_refuses_workers_that_do_not_divide_the_copies(tmp_path: Path, capsy
 
 @pytest.mark.slow
 @pytest.mark.xdist_group("ray")  # one Ray runtime at a time, on one worker
-def test_ray_workers_collect_what_the_local_env_would(ray_runtime, tmp_path: Path) -> None:
-    cfg = tiny_config(n_envs=4, max_cycles=20, minibatch_frames=20)
+def test_a_run_on_two_ray_workers_collects_the_local_episodes_trains_and_resumes_locally(
+    ray_runtime, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # One run covers both: starting Ray actors (each imports torch and TorchRL) is the cost here.
+    cfg = tiny_config(iterations=2, n_envs=4, max_cycles=20, minibatch_frames=20)
     env = BatchedSwarmEnv(cfg.scenario, n_envs=4, seed=cfg.train_seed_base, max_cycles=20, agent_credit=True)
     actor = make_actor(actor_net(env_info_of(env.template), 32, 2, 0.6))
-    local = next(iter(make_collector(env, actor, cfg, cfg.frames_per_batch, 0)))
-    remote = make_collector(env, actor, cfg, cfg.frames_per_batch, 0, backend="ray", workers=2)
-    try:
-        batch = next(iter(remote))
-    finally:
-        remote.shutdown()
-    assert batch.batch_size == local.batch_size == torch.Size([4, 20])
-    # Same episode seeds in the same copy order: the starts agree exactly; the actions are sampled
-    # in the workers, so what follows agrees in distribution only.
-    key = ("agents", "observation")
-    torch.testing.assert_close(batch.get(key)[:, 0], local.get(key)[:, 0], rtol=0, atol=0)
-    assert bool((batch.get(("next", "done"))[:, -1]).all())
+    local = make_collector(env, actor, cfg, cfg.total_frames, 0)
+    local_batches = [batch.clone() for batch in local]
+    backends: list[tuple[str, int]] = []
+    batches: list[TensorDictBase] = []
 
+    def recorded(*args: Any, **kwargs: Any) -> _Recorded:  # the trainer's own collector, its batches kept
+        backends.append((kwargs["backend"], kwargs["workers"]))
+        return _Recorded(make_collector(*args, **kwargs), batches)
 
-@pytest.mark.slow
-@pytest.mark.xdist_group("ray")  # one Ray runtime at a time, on one worker
-def test_a_run_on_ray_workers_trains_and_resumes_locally(ray_runtime, tmp_path: Path) -> None:
-    cfg = tiny_config(iterations=2, n_envs=4, max_cycles=20, minibatch_frames=20)
+    monkeypatch.setattr(trainer, "make_collector", recorded)
     out = tmp_path / "run"
-    # One Ray worker: the test above checks what two shards collect.
-    summary = train(cfg, out, progress=False, backend="ray", workers=1)
+    summary = train(cfg, out, progress=False, backend="ray", workers=2)
+    assert backends == [("ray", 2)]
     assert summary["iteration"] == 2 and summary["frames"] == 2 * 4 * 20
     assert np.isfinite(summary["eval"]["final_mean"])
+    key = ("agents", "observation")
+    assert len(batches) == len(local_batches) == 2
+    for remote, here in zip(batches, local_batches, strict=True):
+        assert remote.batch_size == here.batch_size == torch.Size([4, 20])
+        # Same episode seeds in the same copy order: the starts agree exactly; the actions are
+        # sampled in the workers, so what follows agrees in distribution only.
+        torch.testing.assert_close(remote.get(key)[:, 0], here.get(key)[:, 0], rtol=0, atol=0)
+        assert bool((remote.get(("next", "done"))[:, -1]).all())
+    assert not torch.equal(batches[0].get(key)[:, 0], batches[1].get(key)[:, 0])
+
     more = train(cfg.replace(total_frames=3 * 4 * 20), out, resume=True, progress=False)
+    assert backends[-1][0] == "local"
     assert more["start_iteration"] == 2 and more["iteration"] == 3
     rows = (out / "train_log.csv").read_text().splitlines()
     assert len(rows) == 1 + 3
