@@ -3,6 +3,9 @@
 site_name: spin-bench
 site_description: A benchmark suite for decentralised swarm coordination built around the SPIN paper
 docs_dir: docs
+# The Griffe extension the API pages are built with is code, not a page.
+exclude_docs: |
+  extensions/
 site_dir: site
 strict: true
 # Every page in the navigation, every link and every #anchor resolved, or the strict build fails.
@@ -70,6 +73,9 @@ plugins:
           # Read from the source's syntax trees: building the reference imports nothing (no torch).
           paths: [.]
           options:
+            # The docstrings' Sphinx roles (:func:`x`) as links to the objects' entries.
+            extensions:
+              - docs/extensions/sphinx_roles.py:SphinxRoles
             docstring_style: google
             show_source: false
             show_root_heading: true
