@@ -63,7 +63,9 @@ def test_roles_resolve_from_where_the_docstring_is(tmp_path: Path) -> None:
         f"Runs; see {_link('pkg.b.Thing.run', 'Thing.run')} and {_link('pkg.b.Thing.size', 'size')}."
     )
     a = pkg["a"]
-    assert a.docstring.value == f"Uses {_link('pkg.b.Thing', 'Thing')} (imported) and {_link('pkg.b.helper', 'helper')}."
+    assert (
+        a.docstring.value == f"Uses {_link('pkg.b.Thing', 'Thing')} (imported) and {_link('pkg.b.helper', 'helper')}."
+    )
 
 
 def test_outside_names_link_optionally_and_unknown_names_show_as_code(tmp_path: Path) -> None:
@@ -71,4 +73,3 @@ def test_outside_names_link_optionally_and_unknown_names_show_as_code(tmp_path: 
     assert use.docstring.value == (
         f"Calls {_link('numpy.argsort', 'np.argsort')}, {_link('pkg.b.helper', 'pkg.b.helper')}, and `nowhere`."
     )
-
