@@ -9,7 +9,8 @@ wrong type, inconsistent or non-finite is refused with :class:`CheckpointError`:
     format         "spin-bench-mappo/2"
     kind           "train" (everything below) or "policy" (actor and metadata only)
     scenario, n_agents, obs_dim, env_info      what the actor was trained on
-    config         TrainConfig.to_dict()
+    config         TrainConfig.to_dict() (its device is the one asked for: "cpu", "cuda" or "auto")
+    device         optional: the device the learner ran on ("cpu", "cuda"); absent in older files
     actor          actor net state dict (finite tensors)
     critic         critic net state dict            (train only)
     optimizer      Adam state dict                  (train only)
@@ -23,6 +24,10 @@ wrong type, inconsistent or non-finite is refused with :class:`CheckpointError`:
 Format 1 differs only in the training checkpoints, which kept the numpy RNG state as a
 numpy object that a safe read refuses; its policy checkpoints (the shipped ones) are the
 same data and are still read.
+
+Tensors are written on the CPU and read with ``map_location="cpu"``, so a checkpoint of a run
+on a GPU loads on a machine without one (and a file another tool saved with CUDA tensors does
+too); the device it was trained on is only a record.
 
 Writes go to a temporary file in the same folder, are read back and checked, then
 ``os.replace``-d over the destination, so a crash or a bad write never leaves a
@@ -238,6 +243,8 @@ def validate_payload(payload: Any, where: str) -> dict[str, Any]:
         isinstance(rng, (list, tuple)) and len(rng) == 2 and _is_int(rng[0], 1) and _is_int(rng[1], rng[0])
     ):
         raise _fail(where, f"validated_n={rng!r}, expected [low, high] with integers 1 <= low <= high")
+    if "device" in payload and not (isinstance(payload["device"], str) and payload["device"]):
+        raise _fail(where, f"device={payload['device']!r}, expected the name of a torch device ('cpu', 'cuda')")
     if payload.get("eval") is not None and not isinstance(payload["eval"], Mapping):
         raise _fail(where, f"eval is a {type(payload['eval']).__name__}, expected a dict or None")
     return payload
@@ -258,9 +265,11 @@ def load_module_state(module: Any, state: Mapping[str, Any], where: str, name: s
 
 
 def _plain(value: Any) -> Any:
-    """Numpy scalars as Python numbers, recursively; tensors and plain values unchanged."""
+    """Numpy scalars as Python numbers and tensors on the CPU, recursively; plain values unchanged."""
     if isinstance(value, np.generic):
         return value.item()
+    if isinstance(value, torch.Tensor):
+        return value.cpu()  # the same tensor when it is on the CPU already
     if isinstance(value, dict):
         return {k: _plain(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
@@ -387,6 +396,8 @@ def policy_payload(train_payload: dict[str, Any], validated_n: tuple[int, int] |
     """
     keep = ("scenario", "n_agents", "obs_dim", "env_info", "config", "actor", "iteration", "frames", "eval")
     out = {**{k: train_payload.get(k) for k in keep}, "kind": "policy"}
+    if "device" in train_payload:
+        out["device"] = train_payload["device"]
     if validated_n is not None:
         out["validated_n"] = [int(validated_n[0]), int(validated_n[1])]
     return out

@@ -6,6 +6,7 @@ Examples::
     spin-mappo-train --scenario tracking --frames 800000 --out runs/tracking --resume
     spin-mappo-train --scenario coverage --frames 3840 --out /tmp/c --set n_envs=8 --set lr=1e-3
     spin-mappo-train --scenario tracking --frames 96000 --snapshots 4 --out runs/tracking_budget
+    spin-mappo-train --scenario tracking --frames 600000 --device auto --out runs/tracking_gpu
     spin-mappo-train --scenario tracking --frames 600000 --out runs/tracking \\
         --export mappo_training/checkpoints/tracking.pt
 """
@@ -23,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import spin_envs
-from mappo_training.config import TrainConfig
+from mappo_training.config import DEVICES, TrainConfig
 from spin_envs.config import did_you_mean, unknown_name
 
 
@@ -96,6 +97,13 @@ def _env_threads(text: str) -> int:
     return value
 
 
+def _device(text: str) -> str:
+    """``--device``: one of :data:`~mappo_training.config.DEVICES` (whether this machine has a GPU is checked later)."""
+    if text not in DEVICES:
+        raise argparse.ArgumentTypeError(unknown_name("device", text, DEVICES))
+    return text
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="spin-mappo-train",
@@ -139,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--resume",
         action="store_true",
-        help="continue the run in OUT from OUT/checkpoint.pt; only --frames may differ from the run's config",
+        help="continue the run in OUT from OUT/checkpoint.pt; only --frames and --device may differ from the run's config",
     )
     parser.add_argument(
         "--set",
@@ -190,6 +198,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="torch threads of this process (default: 1; small networks train fastest on one)",
     )
     parser.add_argument(
+        "--device",
+        type=_device,
+        default=None,
+        metavar="{" + ",".join(DEVICES) + "}",
+        help="where the learner's networks and batches live: cpu, cuda, or auto (cuda when torch sees a GPU); the "
+        "envs step on the CPU either way. Recorded in the checkpoint and summary.json; --resume may change it "
+        f"(default {TrainConfig.device})",
+    )
+    parser.add_argument(
         "--env-threads",
         type=_env_threads,
         default=None,
@@ -215,7 +232,8 @@ def _report(summary: dict[str, Any]) -> str:
     ev = summary.get("eval") or {}
     fields = ("final_mean", "final_std", "initial_mean", "lloyd_final_mean", "lloyd_initial_mean")
     return json.dumps(
-        {k: summary[k] for k in ("scenario", "iteration", "frames", "wall_s")} | {k: ev.get(k) for k in fields}
+        {k: summary[k] for k in ("scenario", "device", "iteration", "frames", "wall_s")}
+        | {k: ev.get(k) for k in fields}
     )
 
 
@@ -236,7 +254,13 @@ def main(argv: list[str] | None = None) -> int:
         validated_n = _parse_range(args.validated_n)
     except ValueError as err:
         parser.error(str(err))  # exits with status 2
-    given = {"total_frames": args.frames, "seed": args.seed, "n_agents": args.n_agents, "snapshots": args.snapshots}
+    given = {
+        "total_frames": args.frames,
+        "seed": args.seed,
+        "n_agents": args.n_agents,
+        "snapshots": args.snapshots,
+        "device": args.device,
+    }
     given = {k: v for k, v in given.items() if v is not None} | overrides
     fields: dict[str, Any] = {"scenario": args.scenario}
     if args.resume:  # the run's own config, with what was given on top; train() refuses any change
@@ -266,8 +290,15 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from mappo_training.checkpoint import CheckpointError, load_checkpoint, policy_payload, save_checkpoint
+    from mappo_training.devices import resolve_device
     from mappo_training.run_folder import RunFolderError
     from mappo_training.trainer import train
+
+    try:
+        resolve_device(config.device, args.backend)
+    except ValueError as err:
+        print(f"spin-mappo-train: {err}", file=sys.stderr)
+        return 2
 
     # The command's choice, not the library's: train() leaves the process's torch settings alone.
     torch.set_num_threads(max(1, args.threads))

@@ -34,6 +34,9 @@ SHIPPED_VALIDATED_N: dict[str, tuple[int, int]] = {
 #: ``spin-mappo-train``): Multi-Goal's actor sees its goals nearest first, and learns at 10⁻³.
 SCENARIO_DEFAULTS: dict[str, dict[str, Any]] = {"multi_goal": {"actor_features": "nearest_first", "lr": 1e-3}}
 
+#: Where the learner runs (``TrainConfig.device``): ``"auto"`` is ``"cuda"`` when torch sees a GPU, else ``"cpu"``.
+DEVICES = ("cpu", "cuda", "auto")
+
 #: Training episode ``j`` is reset with ``(seed + 1) * TRAIN_SEED_STRIDE + j``.
 TRAIN_SEED_STRIDE = 10**6
 
@@ -171,6 +174,13 @@ class TrainConfig:
     fraction ``k / snapshots`` of the budget (``k = 1 … snapshots``), the actor is written atomically to
     ``OUT/snapshots/frames_{frames:09d}.pt``; 0 writes none."""
 
+    device: str = "cpu"
+    """Where the learner's networks and the collected batches live: ``"cpu"``, ``"cuda"`` or ``"auto"``
+    (``"cuda"`` when ``torch.cuda.is_available()``, else ``"cpu"``). The envs step on the CPU either
+    way and their arrays are moved to the device. Only checked against the machine when a trainer
+    is built, so a checkpoint of a ``"cuda"`` run still reads on a machine without a GPU; a resume
+    may change it (where the learner runs, not what it learns)."""
+
     eval_seeds: tuple[int, ...] = field(default=EVAL_SEEDS)
     """Seeds of the evaluation episodes; must be below 10⁶ so that training never uses them."""
 
@@ -215,6 +225,7 @@ class TrainConfig:
             self.actor_features,
             f"one of {list(ACTOR_FEATURES)}",
         )
+        require(self.device in DEVICES, "device", self.device, f"one of {list(DEVICES)}")
         require(self.lr > 0, "lr", self.lr, "a number > 0")
         require(0 < self.gamma <= 1, "gamma", self.gamma, "a number in (0, 1]")
         require(0 <= self.gae_lambda <= 1, "gae_lambda", self.gae_lambda, "a number in [0, 1]")

@@ -141,6 +141,7 @@ def make_collector(
     backend: str = "local",
     workers: int = 2,
     address: str | None = None,
+    device: Any = "cpu",
 ) -> Any:
     """The collector of a run: ``frames`` more team frames, ``cfg.frames_per_batch`` per iteration.
 
@@ -154,8 +155,16 @@ def make_collector(
         backend: ``"local"`` or ``"ray"``.
         workers: Ray workers (``ray`` only); must divide ``cfg.n_envs``.
         address: A running Ray cluster's address; ``None`` starts a local Ray instance.
+        device: The learner's device (a ``torch.device`` or its name), where ``policy`` lives and the
+            batches are stored; the env steps on the CPU and its tensors are moved there. ``"ray"``
+            takes the CPU only (:func:`mappo_training.devices.check_backend_device`).
     """
+    import torch
+
+    from mappo_training.devices import check_backend_device
+
     check_backend(backend, workers, cfg.n_envs)
+    check_backend_device(backend, torch.device(device))
     if backend == "local":
         from torchrl.collectors import Collector
 
@@ -164,6 +173,9 @@ def make_collector(
             policy,
             frames_per_batch=cfg.frames_per_batch,
             total_frames=frames,
+            env_device="cpu",
+            policy_device=device,
+            storing_device=device,
             auto_register_policy_transforms=False,
         )
     return RayShardCollector(env, cfg, policy, frames, rounds_done, workers, address)

@@ -2,7 +2,7 @@
 
 A fresh run refuses a folder that holds anything (it would overwrite the checkpoint and
 the logs); a resume must continue the run as it was configured, with only a larger
-``total_frames``.
+``total_frames`` or another ``device``.
 """
 
 from __future__ import annotations
@@ -53,19 +53,23 @@ def require_empty(out_dir: Path) -> None:
         )
 
 
+#: Fields a resume may change: how long the run goes, and where its learner runs (not what it learns).
+RESUMABLE_CHANGES = ("total_frames", "device")
+
+
 def resumed_config(saved: TrainConfig, config: TrainConfig, where: Path, done_iterations: int) -> TrainConfig:
-    """``saved`` with the new ``total_frames``; any other difference from ``config`` is refused."""
+    """``saved`` with the new ``total_frames`` and ``device``; any other difference from ``config`` is refused."""
     if saved.scenario != config.scenario:
         raise RunFolderError(f"{where} is a {saved.scenario} run; cannot resume it as {config.scenario}")
     asked, have = config.to_dict(), saved.to_dict()
-    differ = [k for k in have if k != "total_frames" and asked[k] != have[k]]
+    differ = [k for k in have if k not in RESUMABLE_CHANGES and asked[k] != have[k]]
     if differ:
         changes = ", ".join(f"{k}={asked[k]!r} (the run has {have[k]!r})" for k in differ)
         raise RunFolderError(
             f"{where}: resume continues that run as it was configured and cannot change {changes}; "
             "start a new run in another folder instead"
         )
-    target = saved.replace(total_frames=config.total_frames)
+    target = saved.replace(total_frames=config.total_frames, device=config.device)
     if target.n_iterations < done_iterations:
         raise RunFolderError(
             f"{where} has done {done_iterations} iterations ({done_iterations * saved.frames_per_batch} frames); "

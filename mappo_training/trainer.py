@@ -9,13 +9,14 @@ the loss). Outputs in ``out_dir``:
 * ``checkpoint.pt``: written atomically every ``checkpoint_every`` iterations and at the end.
 * ``train_log.csv``: one row per iteration (frames, returns, losses, entropy, lr, speed).
 * ``eval_log.csv``: one row per evaluation (deterministic, on ``eval_seeds``).
-* ``summary.json``: config, wall time and the last evaluation.
+* ``summary.json``: config, the device the learner ran on, wall time and the last evaluation.
 * ``snapshots/frames_{frames:09d}.pt``: with ``snapshots=K``, the policy-only checkpoint at the
   iterations closest to each fraction ``k/K`` of the budget (``TrainConfig.snapshot_iterations``).
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import time
@@ -38,6 +39,7 @@ from mappo_training.checkpoint import (
     save_checkpoint,
 )
 from mappo_training.config import TrainConfig
+from mappo_training.devices import check_backend_device, resolve_device
 from mappo_training.distributed import check_backend, make_collector
 from mappo_training.evaluate import evaluate_net
 from mappo_training.networks import (
@@ -88,6 +90,10 @@ EVAL_FIELDS = (
 class Trainer:
     """Builds the env, networks, loss and optimiser for a :class:`TrainConfig`.
 
+    The networks, loss and batches live on ``config.device`` (resolved by
+    :func:`~mappo_training.devices.resolve_device`, refused before ``out_dir`` is made); the env
+    steps on the CPU and the collector moves its tensors there.
+
     Args:
         config: The run's configuration.
         out_dir: Folder for checkpoints and logs (created).
@@ -99,6 +105,7 @@ class Trainer:
     def __init__(self, config: TrainConfig, out_dir: str | Path, env_threads: int | None = None) -> None:
         set_composite_lp_aggregate(False).set()
         self.config = cfg = config
+        self.device = resolve_device(cfg.device)
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         torch.manual_seed(cfg.seed)
@@ -119,6 +126,8 @@ class Trainer:
         )
         if cfg.zero_init_mean:
             zero_loc_outputs(self.actor_net)
+        # Moved before the loss is built: ClipPPOLoss keeps its own view of the parameters.
+        self.actor_net.to(self.device)
         self.actor = make_actor(self.actor_net)
         self.critic = make_critic(
             self.env_info,
@@ -126,7 +135,7 @@ class Trainer:
             cfg.critic_depth,
             per_agent=cfg.agent_credit,
             pool_cells=cfg.critic_pool_cells,
-        )
+        ).to(self.device)
         self.loss = ClipPPOLoss(
             self.actor,
             self.critic,
@@ -167,6 +176,7 @@ class Trainer:
             "obs_dim": self.env_info["obs_dim"],
             "env_info": self.env_info,
             "config": self.config.to_dict(),
+            "device": str(self.device),
             "actor": self.actor_net.state_dict(),
             "critic": self.critic.module.state_dict(),
             "optimizer": self.optimizer.state_dict(),
@@ -259,9 +269,10 @@ class Trainer:
     def evaluate(self) -> dict[str, Any]:
         """Deterministic evaluation on ``config.eval_seeds``."""
         cfg = self.config
-        return evaluate_net(
-            self.actor_net, cfg.scenario, cfg.eval_seeds, n_agents=cfg.n_agents, max_cycles=cfg.max_cycles
-        )
+        # On a CPU copy: the steps are one small batch each, and the numbers are those of the
+        # saved policy, which MappoPolicy runs on the CPU.
+        net = self.actor_net if self.device.type == "cpu" else copy.deepcopy(self.actor_net).cpu()
+        return evaluate_net(net, cfg.scenario, cfg.eval_seeds, n_agents=cfg.n_agents, max_cycles=cfg.max_cycles)
 
     def run(
         self,
@@ -284,6 +295,7 @@ class Trainer:
         from tqdm import tqdm
 
         cfg = self.config
+        check_backend_device(backend, self.device)
         start_iteration = self.iteration
         remaining = cfg.n_iterations - self.iteration
         train_log = CsvLog(self.out_dir / "train_log.csv", TRAIN_FIELDS, self.iteration)
@@ -308,6 +320,7 @@ class Trainer:
                 backend=backend,
                 workers=workers,
                 address=address,
+                device=self.device,
             )
             torch.set_rng_state(rng_state)  # building the collector must not shift the run's RNG stream
             snapshot_at = set(cfg.snapshot_iterations)
@@ -363,6 +376,7 @@ class Trainer:
         summary = {
             "scenario": cfg.scenario,
             "config": cfg.to_dict(),
+            "device": str(self.device),
             "start_iteration": start_iteration,
             "iteration": self.iteration,
             "frames": self.frames,
@@ -404,6 +418,8 @@ def train(
         RunFolderError: before anything is written, for a fresh run into a non-empty folder, or
             a resume with another scenario, another config field or fewer frames than done.
         CheckpointError: on resume, if the checkpoint is missing, unsafe, corrupt or for another env.
+        ValueError: for ``config.device="cuda"`` where torch finds no GPU, or a GPU with ``backend="ray"``
+            (:func:`mappo_training.devices.resolve_device`).
     """
     out = Path(out_dir)
     check_backend(backend, workers, config.n_envs)

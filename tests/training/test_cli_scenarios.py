@@ -59,7 +59,7 @@ def test_a_mistyped_flag_lists_the_flags_and_suggests_the_closest(
     assert capsys.readouterr().err.strip().splitlines()[-1] == (
         "spin-mappo-train: error: unknown option '--frmaes': expected one of --help, --scenario, --frames, --seed, "
         "--out, --n-agents, --resume, --set, --export, --validated-n, --snapshots, --backend, --workers, --address, "
-        "--threads, --env-threads, --no-progress. Did you mean '--frames'?"
+        "--threads, --device, --env-threads, --no-progress. Did you mean '--frames'?"
     )
 
 

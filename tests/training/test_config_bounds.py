@@ -34,6 +34,7 @@ ABOVE_ONE = math.nextafter(1.0, 2.0)
             {"coverage_credit": "shapley"},
             "coverage_credit='shapley' is invalid: expected one of ['difference', 'centroid']",
         ),
+        ({"device": "tpu"}, "device='tpu' is invalid: expected one of ['cpu', 'cuda', 'auto']"),
         ({"lr": 0.0}, "lr=0.0 is invalid: expected a number > 0"),
         ({"gamma": 0.0}, "gamma=0.0 is invalid: expected a number in (0, 1]"),
         ({"gamma": ABOVE_ONE}, f"gamma={ABOVE_ONE!r} is invalid: expected a number in (0, 1]"),
