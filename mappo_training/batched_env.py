@@ -29,6 +29,10 @@ its action is no longer drowned in the other agents' noise:
   ``coverage_credit="centroid"`` pays each agent for being near its Voronoi cell's
   centroid instead (Lloyd's descent direction).
 
+With the env's safety penalties (``overlap_penalty``, ``wall_penalty``: ``spin_envs.contacts``)
+the team reward is the task reward less the agents' mean penalty, and each agent's credit is
+its share of the task reward less its own penalty: an agent pays for its own contacts only.
+
 Seeding: episode ``j`` (counted over all copies, in reset order) is reset with the
 seed ``episode_seed_base + j``; :meth:`set_seed` sets the base, and
 :attr:`episode_counter` can be set to resume a stream (see ``docs/mappo.md``). A *shard*
@@ -61,9 +65,14 @@ def credit_rewards_batch(
 ) -> np.ndarray:
     """Per-agent rewards ``(E, N)`` for the current true state of every copy (see the module doc).
 
+    With safety penalties (``overlap_penalty``, ``wall_penalty``) each agent's share of the
+    task reward is charged its own penalty of the step (``world.penalties``), so the mean over
+    agents is the team reward the world returned.
+
     Args:
         world: The batched world.
-        team_reward: ``(E,)`` team rewards of the step.
+        team_reward: ``(E,)`` the scenario's team rewards of the step, before the safety
+            penalties (``world.task_reward``; the same as the step's reward without them).
         coverage_credit: ``"difference"`` or ``"centroid"`` (the latter only for a scenario
             with a coverage lattice).
     """
@@ -72,8 +81,10 @@ def credit_rewards_batch(
         lattice = scenario.lattice(cfg)
         centroid = np.stack([voronoi_centroids(p, lattice) for p in world.positions])
         gap = np.linalg.norm(world.positions - centroid, axis=2)
-        return team_reward[:, None] - gap / (10.0 * cfg.scale)
-    return np.asarray(scenario.agent_credit(world.positions, world.targets, team_reward, cfg))
+        credit = team_reward[:, None] - gap / (10.0 * cfg.scale)
+    else:
+        credit = np.asarray(scenario.agent_credit(world.positions, world.targets, team_reward, cfg))
+    return credit if world.penalties is None else credit - world.penalties
 
 
 def credit_rewards(env: SwarmEnv, team_reward: float, coverage_credit: str = "difference") -> np.ndarray:
@@ -212,7 +223,7 @@ class BatchedSwarmEnv(EnvBase):
         actions = tensordict.get(("agents", "action")).detach().numpy()
         obs, team_reward, truncated = self.world.step(actions)
         if self.agent_credit:
-            reward = credit_rewards_batch(self.world, team_reward, self.coverage_credit).astype(np.float32)
+            reward = credit_rewards_batch(self.world, self.world.task_reward, self.coverage_credit).astype(np.float32)
         else:
             reward = np.repeat(team_reward.astype(np.float32)[:, None], self.n_agents, axis=1)
         trunc = torch.from_numpy(truncated.copy()).unsqueeze(-1)

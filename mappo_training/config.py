@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import spin_envs
-from spin_envs.config import FaultConfig, require
+from spin_envs.config import FaultConfig, is_number, require
 
 #: The trainer's evaluation seeds. Training seeds are >= 10**6, so they never meet these nor the
 #: leaderboard's seeds (0 … 4).
@@ -117,6 +117,17 @@ class TrainConfig:
 
     reward_scale: float = 0.1
     """Factor on the env's shaped team reward before GAE (keeps values near unit scale)."""
+
+    overlap_penalty: float = 0.0
+    """Weight of the training env's overlap penalty (``spin_envs`` ``WorldConfig.overlap_penalty``):
+    each agent pays this for every peer it overlaps (the safety metrics' test, ``spin_envs.contacts``),
+    the team reward loses the mean. Safer swarms, at the price of slower tracking and coverage
+    (agents keep their distance instead of closing in). 0: the reward as it was. Evaluation during
+    training stays on the plain env."""
+
+    wall_penalty: float = 0.0
+    """Weight of the training env's wall penalty (``WorldConfig.wall_penalty``): each agent whose body
+    touches the arena's wall pays this, the team reward loses the mean. 0: the reward as it was."""
 
     agent_credit: bool = True
     """Credit agent ``i`` for its own part of the team reward (the scenario's ``agent_credit``:
@@ -233,6 +244,9 @@ class TrainConfig:
         require(self.entropy_coeff >= 0, "entropy_coeff", self.entropy_coeff, "a number >= 0")
         require(self.max_grad_norm > 0, "max_grad_norm", self.max_grad_norm, "a number > 0")
         require(self.reward_scale > 0, "reward_scale", self.reward_scale, "a number > 0")
+        for name in ("overlap_penalty", "wall_penalty"):
+            value = getattr(self, name)
+            require(is_number(value) and value >= 0, name, value, "a finite number >= 0")
         require(self.initial_scale > 0, "initial_scale", self.initial_scale, "a number > 0")
         require(
             self.minibatch_frames <= self.frames_per_batch,
@@ -254,6 +268,11 @@ class TrainConfig:
     def faults(self) -> FaultConfig:
         """The fault levels of the training env (validated: a bad level names itself and its range)."""
         return FaultConfig(**{name: getattr(self, name) for name in FaultConfig.field_names()})
+
+    @property
+    def penalties(self) -> dict[str, Any]:
+        """The training env's safety-penalty weights, as ``spin_envs.make`` keywords."""
+        return {"overlap_penalty": float(self.overlap_penalty), "wall_penalty": float(self.wall_penalty)}
 
     @property
     def frames_per_batch(self) -> int:

@@ -118,6 +118,7 @@ class Trainer:
             n_agents=cfg.n_agents,
             max_cycles=cfg.max_cycles,
             threads=env_threads,
+            **cfg.penalties,
             **dataclasses.asdict(cfg.faults),
         )
         self.env_info = env_info_of(self.env.template)

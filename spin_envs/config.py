@@ -144,6 +144,13 @@ class WorldConfig:
         reward_mode: ``"shaped"`` (dense team reward, see the scenario docs) or
             ``"zero"`` (the paper's all-zero rewards).
         strict_actions: Raise on finite actions outside ``[0, 1]`` instead of clipping.
+        overlap_penalty: Weight of the shaped reward's overlap penalty: each agent pays this
+            for every peer whose centre is closer than ``2 * body_radius − CONTACT_TOLERANCE``
+            (the overlap of the safety metrics, :mod:`spin_envs.contacts`); the team reward
+            loses the mean over agents. 0 (the default) leaves the reward as it was.
+        wall_penalty: Weight of the shaped reward's wall penalty: each agent whose centre is
+            closer than ``body_radius − CONTACT_TOLERANCE`` to a wall pays this; the team
+            reward loses the mean over agents. 0 (the default) leaves the reward as it was.
     """
 
     n_agents: int = 10
@@ -162,6 +169,8 @@ class WorldConfig:
     start_margin: float = 2.0
     reward_mode: RewardMode = "shaped"
     strict_actions: bool = False
+    overlap_penalty: float = 0.0
+    wall_penalty: float = 0.0
 
     #: Target points in an observation (at most), for the memory estimate.
     max_targets: ClassVar[int] = 9
@@ -190,6 +199,14 @@ class WorldConfig:
         )
         require(self.reward_mode in ("shaped", "zero"), "reward_mode", self.reward_mode, "'shaped' or 'zero'")
         require(isinstance(self.strict_actions, bool), "strict_actions", self.strict_actions, "True or False")
+        for name in ("overlap_penalty", "wall_penalty"):
+            _number(name, getattr(self, name), 0)
+            require(
+                self.reward_mode == "shaped" or getattr(self, name) == 0,
+                name,
+                getattr(self, name),
+                "0 with reward_mode='zero' (the all-zero rewards have no penalty terms)",
+            )
         side = self.arena_size - 2 * self.start_margin
         fraction = self.n_agents * math.pi * self.body_radius**2 / side**2
         require(

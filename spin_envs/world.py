@@ -18,10 +18,10 @@ import numpy as np
 from gymnasium.utils import seeding
 from numpy.typing import NDArray
 
-from spin_envs import core, kernels
+from spin_envs import contacts, core, kernels
 from spin_envs.config import FaultConfig, WorldConfig
 from spin_envs.faults import FaultState
-from spin_envs.scenarios.base import FloatArray, Scenario, stack_tasks
+from spin_envs.scenarios.base import FloatArray, Scenario, stack_tasks, survivor_mean
 from spin_envs.validation import RESET_KEYS, check_actions, check_reset_options
 
 #: ``reset`` option keys a world understands.
@@ -95,6 +95,11 @@ class BatchedWorld:
         needs_reset: ``(E,)`` True for copies that were never reset or are truncated.
         terminated: ``(E,)`` True for copies whose agents have all failed (attrition).
         faults: The fault levels; ``fault_state`` their per-copy draws (``None`` without faults).
+        task_reward: ``(E,)`` the scenario's team reward of the last step, before the safety penalties.
+        penalties: ``(E, N)`` each agent's safety penalty in the last step
+            (:func:`spin_envs.contacts.safety_penalties`; 0 for a failed agent); the team reward is
+            :attr:`task_reward` less their mean over the surviving agents. ``None`` when
+            ``overlap_penalty`` and ``wall_penalty`` are both 0.
 
     Observations under attrition keep their shape: the row of a failed agent is all zeros
     (it observes nothing), while its body is still seen by its peers; :attr:`alive` says
@@ -126,6 +131,8 @@ class BatchedWorld:
         self.obs = np.zeros((e, n, self.obs_dim), np.float32)
         self.needs_reset = np.ones(e, bool)
         self.terminated: NDArray[np.bool_] = np.zeros(e, bool)
+        self.task_reward: FloatArray = np.zeros(e)
+        self.penalties: FloatArray | None = None
         self.rngs: list[np.random.Generator | None] = [None] * e
         self.task: dict[str, NDArray[Any]] | None = None
         self._path: FloatArray | None = None  # (E, T + 1, M, 2) recorded target paths
@@ -272,11 +279,23 @@ class BatchedWorld:
             reward = self.scenario.survivor_reward(self.positions, self.targets, alive, cfg)
         else:
             reward = np.asarray(self.scenario.reward(self.positions, self.targets, cfg), dtype=np.float64)
+        self.task_reward, self.penalties = reward, None
+        # Without weights nothing is computed, so the reward stays the scenario's bit for bit.
+        if contacts.penalties_on(cfg):
+            self.penalties = contacts.safety_penalties(self.positions, cfg)
+            if alive is not None:  # a failed agent pays nothing; its body still counts for its peers
+                self.penalties[~alive] = 0.0
+                reward = reward - survivor_mean(self.penalties, alive, empty=0.0)
+            else:
+                reward = reward - self.penalties.mean(axis=1)
         truncated = self.t >= self.max_cycles
         if alive is not None:
             self.terminated = np.logical_not(alive.any(axis=1))
         if len(reset_idx):
             reward[reset_idx] = 0.0
+            self.task_reward[reset_idx] = 0.0
+            if self.penalties is not None:
+                self.penalties[reset_idx] = 0.0
             truncated[reset_idx] = False
         self.needs_reset |= truncated | self.terminated
         return self.obs, reward, truncated

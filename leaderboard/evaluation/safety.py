@@ -15,6 +15,9 @@ count is the overlap that exclusion left, or that a crowd of agents pushed back 
   centre closer than ``body_radius − tol`` to a wall; the env clamps centres, not bodies,
   onto the wall, so a body that hit a wall counts).
 
+The overlap and wall tests are the env's own (:mod:`spin_envs.contacts`, one compiled scan),
+the ones its safety penalties (``overlap_penalty``, ``wall_penalty``) charge in the shaped reward.
+
 :data:`SAFETY_COLUMNS` names them for the tables. Bad arguments raise ``ValueError``
 naming the parameter, its value and what is allowed.
 """
@@ -28,6 +31,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
+
+from spin_envs.contacts import CONTACT_TOLERANCE, body_contacts
 
 __all__ = [
     "SAFETY_COLUMNS",
@@ -80,8 +85,9 @@ def safety_cells(group: Sequence[Mapping[str, Any]]) -> tuple[dict[str, Any], di
     return md, csv
 
 
-#: Slack below the contact distance that the env's exclusion is allowed (as ``metrics.overlap_count``).
-TOLERANCE = 1e-6
+#: Slack below the contact distance that the env's exclusion is allowed (as ``metrics.overlap_count``);
+#: the env's own constant, so that these metrics count what its safety penalties charge.
+TOLERANCE = CONTACT_TOLERANCE
 
 
 def _trajectory(value: ArrayLike) -> NDArray[np.float64]:
@@ -100,16 +106,11 @@ def _radius(name: str, value: float, minimum: float = 0.0) -> float:
     return float(value)
 
 
-def _close_pairs(positions: NDArray[np.float64], threshold: float) -> NDArray[np.intp]:
-    """``(P, 2)`` pairs ``i < j`` with centre distance strictly below ``threshold``."""
-    if threshold <= 0 or len(positions) < 2:
-        return np.empty((0, 2), dtype=np.intp)
-    pairs = cKDTree(positions).query_pairs(threshold, output_type="ndarray")
-    if pairs.size == 0:
-        return np.empty((0, 2), dtype=np.intp)
-    # query_pairs includes the radius itself; the overlap test is strict.
-    gaps = np.linalg.norm(positions[pairs[:, 0]] - positions[pairs[:, 1]], axis=1)
-    return pairs[gaps < threshold]
+def _overlaps(trajectory: ArrayLike, body_radius: float) -> NDArray[np.int64]:
+    """``(T, N)``: how many bodies each agent overlaps in each post-step state (``spin_envs.contacts``)."""
+    traj = _trajectory(trajectory)
+    overlaps, _ = body_contacts(traj[1:], _radius("body_radius", body_radius))
+    return overlaps
 
 
 def overlap_events(trajectory: ArrayLike, body_radius: float = 2.0) -> int:
@@ -122,9 +123,7 @@ def overlap_events(trajectory: ArrayLike, body_radius: float = 2.0) -> int:
     Returns:
         ``Σ_{t=1..T} #{i < j : ‖x_i(t) − x_j(t)‖ < 2r − tol}``.
     """
-    traj = _trajectory(trajectory)
-    threshold = 2.0 * _radius("body_radius", body_radius) - TOLERANCE
-    return int(sum(len(_close_pairs(p, threshold)) for p in traj[1:]))
+    return int(_overlaps(trajectory, body_radius).sum()) // 2  # each pair counts for both of its agents
 
 
 def overlap_fraction(trajectory: ArrayLike, body_radius: float = 2.0) -> float:
@@ -137,14 +136,8 @@ def overlap_fraction(trajectory: ArrayLike, body_radius: float = 2.0) -> float:
     Returns:
         A number in ``[0, 1]``.
     """
-    traj = _trajectory(trajectory)
-    threshold = 2.0 * _radius("body_radius", body_radius) - TOLERANCE
-    n = traj.shape[1]
-    touched = 0
-    for p in traj[1:]:
-        pairs = _close_pairs(p, threshold)
-        touched += int(np.unique(pairs).size) if pairs.size else 0
-    return touched / (n * (traj.shape[0] - 1))
+    overlaps = _overlaps(trajectory, body_radius)
+    return int(np.count_nonzero(overlaps)) / overlaps.size
 
 
 def min_separation(trajectory: ArrayLike) -> float:
@@ -173,7 +166,5 @@ def wall_contacts(trajectory: ArrayLike, arena_size: float = 100.0, body_radius:
     """
     traj = _trajectory(trajectory)
     side = _radius("arena_size", arena_size, 1e-12)
-    reach = _radius("body_radius", body_radius) - TOLERANCE
-    post = traj[1:]
-    gap = np.minimum(post, side - post).min(axis=2)  # (T, N): distance to the nearest wall
-    return int(np.count_nonzero(gap < reach))
+    _, walls = body_contacts(traj[1:], _radius("body_radius", body_radius), side)
+    return int(np.count_nonzero(walls))

@@ -17,6 +17,7 @@ Modules: :mod:`~spin_envs.kernels.grid` (the cell grid and the compile settings)
 :mod:`~spin_envs.kernels.sequential` (the prototype's pair-by-pair exclusion),
 :mod:`~spin_envs.kernels.observe` (peer search and observations),
 :mod:`~spin_envs.kernels.points` (nearest targets, the action check, lattice owners),
+:mod:`~spin_envs.kernels.contacts` (overlapping peers and wall contacts, for the safety penalties),
 :mod:`~spin_envs.kernels.stress` (observation noise and dropout),
 :mod:`~spin_envs.kernels.faults` (fault draws, stalled actuators, lost links, failed rows) and
 :mod:`~spin_envs.kernels.parallel` (all of them on several threads, chunks of copies).
@@ -27,6 +28,7 @@ the serial kernels, replaced by their threaded dispatchers while a
 threads its caller asked for (one by default), with results bit-identical for any count.
 """
 
+from spin_envs.kernels.contacts import body_contacts
 from spin_envs.kernels.faults import (
     NEVER,
     draw_onsets,
@@ -46,6 +48,7 @@ from spin_envs.kernels.stress import stress_observations
 
 __all__ = [
     "DENSE_MAX",
+    "body_contacts",
     "grid_for",
     "NEVER",
     "PUSH_TOLERANCE",

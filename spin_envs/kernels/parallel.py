@@ -27,7 +27,7 @@ import numpy as np
 from numba import prange
 from numpy.typing import NDArray
 
-from spin_envs.kernels import faults, motion, points, sequential, stress
+from spin_envs.kernels import contacts, faults, motion, points, sequential, stress
 from spin_envs.kernels.observe import nearest_peers as serial_nearest_peers
 from spin_envs.kernels.observe import observe as serial_observe
 
@@ -214,6 +214,14 @@ def _stress_chunks(obs, keys, counters, kind, level, peer_start, mask_start, low
 
 
 @pjit
+def _contacts_chunks(pos, threshold, reach, side, overlaps, walls, grid, chunks):  # pragma: no cover
+    e = pos.shape[0]
+    for c in prange(chunks):
+        lo, hi = c * e // chunks, (c + 1) * e // chunks
+        contacts.body_contacts(pos[lo:hi], threshold, reach, side, overlaps[lo:hi], walls[lo:hi], grid)
+
+
+@pjit
 def _nearest_points_chunks(pos, pts, dist, owner, chunks):  # pragma: no cover
     e = pos.shape[0]
     for c in prange(chunks):
@@ -319,6 +327,7 @@ _SERIAL: dict[str, Any] = {
     "observe": serial_observe,
     "stress_observations": stress.stress_observations,
     "nearest_points": points.nearest_points,
+    "body_contacts": contacts.body_contacts,
     "hold_faulty": faults.hold_faulty,
     "lose_links": faults.lose_links,
     "zero_failed": faults.zero_failed,
@@ -331,6 +340,7 @@ _CHUNKED: dict[str, Any] = {
     "observe": _observe_chunks,
     "stress_observations": _stress_chunks,
     "nearest_points": _nearest_points_chunks,
+    "body_contacts": _contacts_chunks,
     "hold_faulty": _hold_chunks,
     "lose_links": _links_chunks,
     "zero_failed": _failed_chunks,

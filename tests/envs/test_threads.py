@@ -26,7 +26,8 @@ MOST = kernels.available_threads()
 
 # Every stage of a step: both exclusion modes, the three scenarios' targets and rewards, the
 # grid path of the peer search (N above the dense limit), the stress layers, recorded target
-# paths, next-step autoreset, the five faults, and a copy count that no thread count divides.
+# paths, next-step autoreset, the five faults, the safety penalties, and a copy count that no
+# thread count divides.
 CASES: dict[str, dict[str, Any]] = {
     "tracking-vectorized": {"env_id": "tracking", "num_envs": 7, "n_agents": 6},
     "coverage-sequential": {"env_id": "coverage", "num_envs": 5, "n_agents": 8, "exclusion": "sequential"},
@@ -39,6 +40,15 @@ CASES: dict[str, dict[str, Any]] = {
     "coverage-faults": {
         "env_id": "coverage", "num_envs": 5, "n_agents": 8, "noise_sigma": 0.5, "attrition_rate": 0.5,
         "stuck_rate": 0.3, "byzantine_rate": 0.5, "obs_delay": 2, "link_loss": 0.3,
+    },
+    # Safety penalties, with no exclusion so that bodies do overlap: the pair scan and the grid.
+    "tracking-penalties": {
+        "env_id": "tracking", "num_envs": 5, "n_agents": 12, "arena_size": 40.0, "exclusion_sweeps": 0,
+        "overlap_penalty": 0.3, "wall_penalty": 0.2,
+    },
+    "coverage-penalties-grid-faults": {
+        "env_id": "coverage", "num_envs": 3, "n_agents": kernels.DENSE_MAX + 20, "exclusion_sweeps": 0,
+        "overlap_penalty": 0.3, "wall_penalty": 0.2, "attrition_rate": 0.5,
     },
 }  # fmt: skip
 
@@ -57,7 +67,9 @@ def rollout_digest(case: dict[str, Any], threads: int, steps: int = 25) -> str:
     for _ in range(steps):  # max_cycles=10: copies truncate and autoreset on the way
         actions = rng.random((env.num_envs, n, 5)).astype(np.float32)
         obs, reward, term, trunc, _ = env.step(actions)
-        for array in (obs, reward, term, trunc, env.world.positions, env.world.velocities, env.world.targets):
+        world = env.world
+        penalties = () if world.penalties is None else (world.penalties, world.task_reward)
+        for array in (obs, reward, term, trunc, world.positions, world.velocities, world.targets, *penalties):
             digest.update(np.ascontiguousarray(array).tobytes())
     digest.update(env.world.task_metric().tobytes())
     return digest.hexdigest()
