@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import spin_envs
-from spin_envs.config import FaultConfig, require
+from spin_envs.config import FaultConfig, is_number, require
 
 #: The trainer's evaluation seeds. Training seeds are >= 10**6, so they never meet these nor the
 #: leaderboard's seeds (0 … 4).
@@ -33,6 +33,9 @@ SHIPPED_VALIDATED_N: dict[str, tuple[int, int]] = {
 #: Per-scenario defaults on top of :class:`TrainConfig`'s (``TrainConfig.for_scenario``, and so
 #: ``spin-mappo-train``): Multi-Goal's actor sees its goals nearest first, and learns at 10⁻³.
 SCENARIO_DEFAULTS: dict[str, dict[str, Any]] = {"multi_goal": {"actor_features": "nearest_first", "lr": 1e-3}}
+
+#: Where the learner runs (``TrainConfig.device``): ``"auto"`` is ``"cuda"`` when torch sees a GPU, else ``"cpu"``.
+DEVICES = ("cpu", "cuda", "auto")
 
 #: Training episode ``j`` is reset with ``(seed + 1) * TRAIN_SEED_STRIDE + j``.
 TRAIN_SEED_STRIDE = 10**6
@@ -115,6 +118,17 @@ class TrainConfig:
     reward_scale: float = 0.1
     """Factor on the env's shaped team reward before GAE (keeps values near unit scale)."""
 
+    overlap_penalty: float = 0.0
+    """Weight of the training env's overlap penalty (``spin_envs`` ``WorldConfig.overlap_penalty``):
+    each agent pays this for every peer it overlaps (the safety metrics' test, ``spin_envs.contacts``),
+    the team reward loses the mean. Safer swarms, at the price of slower tracking and coverage
+    (agents keep their distance instead of closing in). 0: the reward as it was. Evaluation during
+    training stays on the plain env."""
+
+    wall_penalty: float = 0.0
+    """Weight of the training env's wall penalty (``WorldConfig.wall_penalty``): each agent whose body
+    touches the arena's wall pays this, the team reward loses the mean. 0: the reward as it was."""
+
     agent_credit: bool = True
     """Credit agent ``i`` for its own part of the team reward (the scenario's ``agent_credit``:
     by default ``R + (D − d_i)/(10·s)``, whose mean over agents is the team reward, as in Tracking
@@ -171,6 +185,13 @@ class TrainConfig:
     fraction ``k / snapshots`` of the budget (``k = 1 … snapshots``), the actor is written atomically to
     ``OUT/snapshots/frames_{frames:09d}.pt``; 0 writes none."""
 
+    device: str = "cpu"
+    """Where the learner's networks and the collected batches live: ``"cpu"``, ``"cuda"`` or ``"auto"``
+    (``"cuda"`` when ``torch.cuda.is_available()``, else ``"cpu"``). The envs step on the CPU either
+    way and their arrays are moved to the device. Only checked against the machine when a trainer
+    is built, so a checkpoint of a ``"cuda"`` run still reads on a machine without a GPU; a resume
+    may change it (where the learner runs, not what it learns)."""
+
     eval_seeds: tuple[int, ...] = field(default=EVAL_SEEDS)
     """Seeds of the evaluation episodes; must be below 10⁶ so that training never uses them."""
 
@@ -215,6 +236,7 @@ class TrainConfig:
             self.actor_features,
             f"one of {list(ACTOR_FEATURES)}",
         )
+        require(self.device in DEVICES, "device", self.device, f"one of {list(DEVICES)}")
         require(self.lr > 0, "lr", self.lr, "a number > 0")
         require(0 < self.gamma <= 1, "gamma", self.gamma, "a number in (0, 1]")
         require(0 <= self.gae_lambda <= 1, "gae_lambda", self.gae_lambda, "a number in [0, 1]")
@@ -222,6 +244,9 @@ class TrainConfig:
         require(self.entropy_coeff >= 0, "entropy_coeff", self.entropy_coeff, "a number >= 0")
         require(self.max_grad_norm > 0, "max_grad_norm", self.max_grad_norm, "a number > 0")
         require(self.reward_scale > 0, "reward_scale", self.reward_scale, "a number > 0")
+        for name in ("overlap_penalty", "wall_penalty"):
+            value = getattr(self, name)
+            require(is_number(value) and value >= 0, name, value, "a finite number >= 0")
         require(self.initial_scale > 0, "initial_scale", self.initial_scale, "a number > 0")
         require(
             self.minibatch_frames <= self.frames_per_batch,
@@ -243,6 +268,11 @@ class TrainConfig:
     def faults(self) -> FaultConfig:
         """The fault levels of the training env (validated: a bad level names itself and its range)."""
         return FaultConfig(**{name: getattr(self, name) for name in FaultConfig.field_names()})
+
+    @property
+    def penalties(self) -> dict[str, Any]:
+        """The training env's safety-penalty weights, as ``spin_envs.make`` keywords."""
+        return {"overlap_penalty": float(self.overlap_penalty), "wall_penalty": float(self.wall_penalty)}
 
     @property
     def frames_per_batch(self) -> int:
