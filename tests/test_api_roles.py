@@ -47,7 +47,7 @@ def _load(tmp_path: Path) -> griffe.Module:
 
 
         def use():
-            """Calls :func:`np.argsort`, :py:func:`pkg.b.helper`, and :func:`nowhere`."""
+            """Calls :func:`np.argsort`, :py:func:`pkg.b.helper`, :class:`~other.Thing` and :func:`nowhere`."""
         ''')
     )
     return griffe.load("pkg", search_paths=[tmp_path], extensions=griffe.load_extensions(EXTENSION))
@@ -71,5 +71,6 @@ def test_roles_resolve_from_where_the_docstring_is(tmp_path: Path) -> None:
 def test_outside_names_link_optionally_and_unknown_names_show_as_code(tmp_path: Path) -> None:
     use = _load(tmp_path)["a.use"]
     assert use.docstring.value == (
-        f"Calls {_link('numpy.argsort', 'np.argsort')}, {_link('pkg.b.helper', 'pkg.b.helper')}, and `nowhere`."
+        f"Calls {_link('numpy.argsort', 'np.argsort')}, {_link('pkg.b.helper', 'pkg.b.helper')}, "
+        f"{_link('other.Thing', 'Thing')} and `nowhere`."
     )

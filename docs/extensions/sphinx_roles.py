@@ -5,7 +5,7 @@ The docstrings name other objects the way Sphinx and ``help()`` readers expect,
 would print those roles as they are. This extension (``mkdocs.yml``: the python handler's
 ``extensions``) rewrites each into a link to the object's entry, resolving a short name the
 way Python would from where the docstring is (the class, then the module and what it
-imports). A name that does not resolve, or an object that has no entry on the site (an
+imports; a dotted name found nowhere there is taken as a full path). A name that does not resolve, or an object that has no entry on the site (an
 outside library), shows as code without a link. Only the site sees the rewrite; the source
 keeps its roles.
 """
@@ -37,18 +37,9 @@ def target(obj: griffe.Object, name: str) -> str | None:
         if member is not None:
             base = member.target_path if member.is_alias else member.path
             return f"{base}.{rest}" if rest else base
-        if scope.name == head and scope.parent is None:  # the package itself, named from inside it
-            return name
         scope = scope.parent
-    return name if rest and head in griffe_packages() else None
-
-
-_PACKAGES: set[str] = set()
-
-
-def griffe_packages() -> set[str]:
-    """The top-level packages loaded so far (a full dotted name into one of them is taken as written)."""
-    return _PACKAGES
+    # A dotted name nothing here defines is a full path (into this package or another one).
+    return name if rest else None
 
 
 def rewrite(obj: griffe.Object, text: str) -> str:
@@ -79,7 +70,6 @@ class SphinxRoles(griffe.Extension):
     """Rewrites the roles of every docstring of a package once it is loaded."""
 
     def on_package(self, *, pkg: griffe.Module, **kwargs: Any) -> None:
-        _PACKAGES.add(pkg.name)
         for obj in _documented(pkg):
             if obj.docstring is not None:
                 obj.docstring.value = rewrite(obj, obj.docstring.value)
