@@ -140,11 +140,17 @@ def anchor_ranking(positions: FloatArray, anchors: FloatArray) -> IntArray:
     Args:
         positions: ``(N, 2)`` agent positions.
         anchors: ``(M, 2)`` shared anchors.
+
+    Raises:
+        ValueError: naming the input whose shape is wrong.
     """
-    if len(positions) > DENSE_MAX:
-        gap, _ = cKDTree(positions).query(anchors, k=1)
+    x, a = _check_inputs(positions, anchors, "anchors")
+    if a.ndim != 2:
+        raise ValueError(f"anchors has shape {a.shape}: expected (M, 2) with M >= 1")
+    if len(x) > DENSE_MAX:
+        gap, _ = cKDTree(x).query(a, k=1)
         return np.argsort(-gap, kind="stable")
-    return _dense_anchor_ranking(np.ascontiguousarray(positions), np.ascontiguousarray(anchors))
+    return _dense_anchor_ranking(np.ascontiguousarray(x), np.ascontiguousarray(a))
 
 
 @numba.njit(cache=True, nogil=True)

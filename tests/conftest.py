@@ -23,8 +23,10 @@ try:
 except ImportError:  # an environment that runs a part of the suite without property tests (tests/benchmarl)
     pass
 else:
-    settings.register_profile("deterministic", derandomize=True, database=None, print_blob=True)
-    settings.register_profile("explore", derandomize=False)
+    # No deadline: an example that first calls a compiled kernel waits for numba to compile it
+    # (with an empty kernel cache, a fresh clone's first run), which says nothing about the code.
+    settings.register_profile("deterministic", derandomize=True, database=None, print_blob=True, deadline=None)
+    settings.register_profile("explore", derandomize=False, deadline=None)
     settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
 
 

@@ -12,7 +12,9 @@ from typing import Any
 import numpy as np
 import pytest
 
+from spin_policies import mapper as MP
 from spin_policies import reconcile as R
+from spin_policies import targets as TG
 from spin_policies import tensor as T
 
 AMPS = np.ones((2, 3, 2), complex) / np.sqrt(2)  # (B = 2 cliques, m = 3 members, d = 2)
@@ -58,6 +60,17 @@ GUARDS: list[tuple[str, Callable[[], Any], str]] = [
      "agent_ids must lie in [0, 2), got range [0, 2]"),
     ("id < 0", lambda: R.group_by_agent(np.array([-1, 1]), np.stack([RHO] * 2), 2),
      "agent_ids must lie in [0, 2), got range [-1, 1]"),
+    ("beta NaN", lambda: T.interference_cores_batched(AMPS, AMPS, complex(np.nan, 0)),
+     "beta must be a finite scalar or an array of shape (2,), got ()"),
+    ("mapper name", lambda: MP.load_mapper("better"), "name must be 'paper' or 'trained', got 'better'"),
+    ("signal 3-D", lambda: MP.load_mapper()(np.zeros((1, 1, 2))), "signal must have shape (N, 2) or (2,), got (1, 1, 2)"),
+    ("signal width", lambda: MP.load_mapper().logits(np.zeros((4, 3))), "signal must have shape (N, 2) or (2,), got (4, 3)"),
+    ("offsets 1-D", lambda: MP.mapper_targets(np.zeros(2)), "offsets must have shape (N, 2), got (2,)"),
+    ("targets 4-D", lambda: TG.consensus(np.zeros((1, 1, 1, 2))), "targets has shape (1, 1, 1, 2): expected (M, 2) or (N, M, 2)"),
+    ("positions 3 wide", lambda: TG.anchor_ranking(np.zeros((2, 3)), np.zeros((1, 2))), "positions has shape (2, 3): expected (N, 2)"),
+    ("ring target", lambda: TG.tracking_ring(np.zeros((3, 2)), 2, 1.0), "target has shape (3, 2): expected (2,) or (2, 2)"),
+    ("anchors 3-D", lambda: TG.anchor_ranking(np.zeros((2, 2)), np.zeros((2, 1, 2))), "anchors has shape (2, 1, 2): expected (M, 2) with M >= 1"),
+    ("anchors empty", lambda: TG.anchor_ranking(np.zeros((2, 2)), np.zeros((0, 2))), "anchors has shape (0, 2): expected (M, 2) or (N=2, M, 2) with M >= 1"),
 ]  # fmt: skip
 
 
@@ -76,3 +89,6 @@ def test_one_step_inside_each_guard_passes() -> None:
     assert grouped.shape == (2, 1, 2, 2) and valid.all()
     out = R.reconcile_batched(np.stack([[RHO] * 3] * 2), np.ones((2, 2)), max_iter=0, tol=0.0, weight_floor=1e-300)
     assert out.shape == (2, 2, 2)
+    assert MP.load_mapper()(np.zeros(2)).shape == (5,) and MP.mapper_targets(np.zeros((1, 2))).shape == (1, 5)
+    assert TG.anchor_ranking(np.zeros((2, 2)), np.ones((1, 2))).tolist() == [0]  # M = 1
+    assert TG.tracking_ring(np.zeros((2, 2)), 2, 1.0).shape == TG.tracking_ring(np.zeros(2), 2, 1.0).shape == (2, 2)
