@@ -63,3 +63,10 @@ def test_each_agent_pays_its_own_penalty_and_the_team_the_mean(scenario: str) ->
     np.testing.assert_allclose(credit[-1].double().numpy(), expected, rtol=0, atol=1e-6)
     if scenario != "coverage":  # Coverage's difference reward does not split the team reward
         torch.testing.assert_close(credit[-1].mean(-1), team[-1][:, 0], atol=1e-5, rtol=0)
+
+
+def test_agent_credit_needs_the_shaped_reward() -> None:
+    message = "agent_credit=True needs reward_mode='shaped' (the shares split the shaped team reward)"
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        BatchedSwarmEnv("tracking", n_envs=1, agent_credit=True, reward_mode="zero")
+    assert BatchedSwarmEnv("tracking", n_envs=1, agent_credit=True, reward_mode="shaped").agent_credit
