@@ -129,6 +129,12 @@ class TrainConfig:
     """Weight of the training env's wall penalty (``WorldConfig.wall_penalty``): each agent whose body
     touches the arena's wall pays this, the team reward loses the mean. 0: the reward as it was."""
 
+    penalty_clearance: float = 0.0
+    """Extra body radius of the training env's penalties (``WorldConfig.penalty_clearance``): with
+    ``c > 0`` a pair pays below a centre distance of ``2·(body_radius + c)`` and a body within
+    ``body_radius + c`` of a wall, so near contacts are charged and agents learn to stop short of
+    touching. 0: the penalties charge exactly the safety metrics' contacts."""
+
     agent_credit: bool = True
     """Credit agent ``i`` for its own part of the team reward (the scenario's ``agent_credit``:
     by default ``R + (D − d_i)/(10·s)``, whose mean over agents is the team reward, as in Tracking
@@ -244,7 +250,7 @@ class TrainConfig:
         require(self.entropy_coeff >= 0, "entropy_coeff", self.entropy_coeff, "a number >= 0")
         require(self.max_grad_norm > 0, "max_grad_norm", self.max_grad_norm, "a number > 0")
         require(self.reward_scale > 0, "reward_scale", self.reward_scale, "a number > 0")
-        for name in ("overlap_penalty", "wall_penalty"):
+        for name in ("overlap_penalty", "wall_penalty", "penalty_clearance"):
             value = getattr(self, name)
             require(is_number(value) and value >= 0, name, value, "a finite number >= 0")
         require(self.initial_scale > 0, "initial_scale", self.initial_scale, "a number > 0")
@@ -272,7 +278,11 @@ class TrainConfig:
     @property
     def penalties(self) -> dict[str, Any]:
         """The training env's safety-penalty weights, as ``spin_envs.make`` keywords."""
-        return {"overlap_penalty": float(self.overlap_penalty), "wall_penalty": float(self.wall_penalty)}
+        return {
+            "overlap_penalty": float(self.overlap_penalty),
+            "wall_penalty": float(self.wall_penalty),
+            "penalty_clearance": float(self.penalty_clearance),
+        }
 
     @property
     def frames_per_batch(self) -> int:

@@ -151,6 +151,12 @@ class WorldConfig:
         wall_penalty: Weight of the shaped reward's wall penalty: each agent whose centre is
             closer than ``body_radius − CONTACT_TOLERANCE`` to a wall pays this; the team
             reward loses the mean over agents. 0 (the default) leaves the reward as it was.
+        penalty_clearance: Extra radius the safety penalties give every body: a pair pays when
+            its centres are closer than ``2 * (body_radius + penalty_clearance)``, a body when its
+            centre is closer than ``body_radius + penalty_clearance`` to a wall (each less
+            ``CONTACT_TOLERANCE``). The penalties then charge near contacts too, which teaches
+            agents to stop short of touching; 0 (the default) charges exactly the contacts the
+            safety metrics count. It changes nothing while both weights are 0.
     """
 
     n_agents: int = 10
@@ -171,6 +177,7 @@ class WorldConfig:
     strict_actions: bool = False
     overlap_penalty: float = 0.0
     wall_penalty: float = 0.0
+    penalty_clearance: float = 0.0
 
     #: Target points in an observation (at most), for the memory estimate.
     max_targets: ClassVar[int] = 9
@@ -207,6 +214,7 @@ class WorldConfig:
                 getattr(self, name),
                 "0 with reward_mode='zero' (the all-zero rewards have no penalty terms)",
             )
+        _number("penalty_clearance", self.penalty_clearance, 0)
         side = self.arena_size - 2 * self.start_margin
         fraction = self.n_agents * math.pi * self.body_radius**2 / side**2
         require(

@@ -86,10 +86,13 @@ def penalties_on(cfg: WorldConfig) -> bool:
 def safety_penalties(positions: NDArray[np.float64], cfg: WorldConfig) -> NDArray[np.float64]:
     """Each agent's safety penalty ``(E, N)``: ``overlap_penalty · overlaps + wall_penalty · [touches a wall]``.
 
+    The contacts are those of bodies of radius ``body_radius + penalty_clearance``: with a
+    clearance above 0 near contacts pay too (the safety metrics keep the true radius).
+
     Args:
         positions: ``(E, N, 2)`` true positions after the step.
-        cfg: The world's config (its weights, ``body_radius`` and ``arena_size``).
+        cfg: The world's config (its weights, ``body_radius``, ``penalty_clearance`` and ``arena_size``).
     """
-    overlaps, walls = body_contacts(positions, cfg.body_radius, cfg.arena_size)
+    overlaps, walls = body_contacts(positions, cfg.body_radius + cfg.penalty_clearance, cfg.arena_size)
     penalty: NDArray[np.float64] = cfg.overlap_penalty * overlaps + cfg.wall_penalty * walls
     return penalty

@@ -156,7 +156,17 @@ def test_under_attrition_the_survivors_pay_and_a_failed_body_still_counts() -> N
     np.testing.assert_allclose(reward, plain_reward - mean, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("name", ["overlap_penalty", "wall_penalty"])
+def test_a_clearance_charges_the_contacts_of_larger_bodies() -> None:
+    clear, _ = _step_pair("tracking", overlap_penalty=1.0, wall_penalty=0.5, penalty_clearance=0.75)
+    plain, _ = _step_pair("tracking", overlap_penalty=1.0, wall_penalty=0.5)
+    np.testing.assert_array_equal(clear.world.positions, plain.world.positions)  # the bodies are the same
+    overlaps, walls = naive_contacts(clear.world.positions, 2.75, 40.0)
+    np.testing.assert_array_equal(clear.world.penalties, overlaps + 0.5 * walls)
+    assert (clear.world.penalties > plain.world.penalties).any()
+    assert (clear.world.penalties >= plain.world.penalties).all()
+
+
+@pytest.mark.parametrize("name", ["overlap_penalty", "wall_penalty", "penalty_clearance"])
 @pytest.mark.parametrize("bad", [-1.0, -1e-300, math.nan, math.inf, "0.1", True])
 def test_a_negative_or_non_finite_weight_is_refused_with_its_name(name: str, bad: object) -> None:
     message = f"{name}={bad!r} is invalid: expected a finite number >= 0"

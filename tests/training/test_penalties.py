@@ -21,7 +21,7 @@ from .conftest import tiny_config
 CROWD = {"n_agents": 12, "arena_size": 40.0, "exclusion_sweeps": 0}  # no exclusion: bodies do overlap
 
 
-@pytest.mark.parametrize("name", ["overlap_penalty", "wall_penalty"])
+@pytest.mark.parametrize("name", ["overlap_penalty", "wall_penalty", "penalty_clearance"])
 @pytest.mark.parametrize("bad", [-0.5, math.nan, math.inf, "0.5"])
 def test_a_negative_or_non_finite_weight_is_refused_with_its_name(name: str, bad: object) -> None:
     message = f"{name}={bad!r} is invalid: expected a finite number >= 0"
@@ -30,11 +30,12 @@ def test_a_negative_or_non_finite_weight_is_refused_with_its_name(name: str, bad
 
 
 def test_the_weights_are_set_like_any_field_and_reach_the_training_env(tmp_path: Path) -> None:
-    overrides = _parse_set(["overlap_penalty=0.5", "wall_penalty=0.25"])
-    assert overrides == {"overlap_penalty": 0.5, "wall_penalty": 0.25}
-    assert TrainConfig().penalties == {"overlap_penalty": 0.0, "wall_penalty": 0.0}
+    overrides = _parse_set(["overlap_penalty=0.5", "wall_penalty=0.25", "penalty_clearance=0.125"])
+    assert overrides == {"overlap_penalty": 0.5, "wall_penalty": 0.25, "penalty_clearance": 0.125}
+    assert TrainConfig().penalties == {"overlap_penalty": 0.0, "wall_penalty": 0.0, "penalty_clearance": 0.0}
     trainer = Trainer(tiny_config(**overrides), tmp_path / "run")
-    assert (trainer.env.config.overlap_penalty, trainer.env.config.wall_penalty) == (0.5, 0.25)
+    config = trainer.env.config
+    assert (config.overlap_penalty, config.wall_penalty, config.penalty_clearance) == (0.5, 0.25, 0.125)
     assert trainer.state_payload()["config"]["overlap_penalty"] == 0.5
 
 
