@@ -211,10 +211,21 @@ MEASUREMENTS: dict[str, Callable[[], dict[str, float | int]]] = {
 }
 
 
-def record(figures: dict[str, Any], measured: dict[str, float | int], what: str) -> None:
-    """Put ``measured`` into ``figures`` (rounded as the docs print them), with the date and machine."""
-    load1 = os.getloadavg()[0]
-    stamp = f"{datetime.date.today().isoformat()}, {os.cpu_count()} cores, load average {load1:.1f} before"
+def record(figures: dict[str, Any], measured: dict[str, float | int], what: str, load_before: float) -> None:
+    """Put ``measured`` into ``figures`` (rounded as the docs print them), with the date, machine and load.
+
+    Args:
+        figures: The figures file's contents, changed in place.
+        measured: New values by figure name.
+        what: The measurement's name in :data:`MEASUREMENTS` (for the command recorded).
+        load_before: The 1-minute load average when the measurement started (the one after
+            it includes the measurement's own processes: about 2 for the suite on 2 cores).
+    """
+    load_after = os.getloadavg()[0]
+    stamp = (
+        f"{datetime.date.today().isoformat()}, {os.cpu_count()} cores, "
+        f"load average {load_before:.1f} before and {load_after:.1f} after"
+    )
     for name, value in measured.items():
         entry = figures["figures"][name]
         entry["value"] = value if isinstance(value, int) else round(value, 1)
@@ -255,8 +266,9 @@ def main(argv: Iterable[str] | None = None) -> int:
         return 1 if problems else 0
     for what in args.measure:
         print(f"measuring {what} …", file=sys.stderr, flush=True)
+        load_before = os.getloadavg()[0]
         measured = MEASUREMENTS[what]()
-        record(figures, measured, what)
+        record(figures, measured, what, load_before)
         print("  " + ", ".join(f"{k} = {v:g}" for k, v in measured.items()), file=sys.stderr)
     if args.measure:
         _save(figures)
